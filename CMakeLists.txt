@@ -1,0 +1,32 @@
+cmake_minimum_required(VERSION 3.25)
+project(ldm VERSION 0.1.0 LANGUAGES CXX)
+
+# Sensorless linear DC motor positioning: header-only fixed-point firmware core, HAL backends,
+# host plant model and tools. See README.md.
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
+
+option(LDM_BUILD_TESTS "Build the unit and integration tests" ON)
+option(LDM_BUILD_BENCH "Build the Google Benchmark programs" ON)
+option(LDM_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+
+add_compile_options(-Wall -Wextra -Wpedantic -Wconversion -Wshadow)
+if(LDM_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
+add_subdirectory(firmware)
+add_subdirectory(hal)
+add_subdirectory(host)
+if(LDM_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(LDM_BUILD_BENCH)
+  add_subdirectory(bench)
+endif()
