@@ -1,0 +1,71 @@
+// Google Benchmark figures for the firmware core on the host: the time-optimal generator
+// (short and long moves, a moving start) and one scheduler + estimator tick.
+#include <benchmark/benchmark.h>
+
+#include "ldm/controller.hpp"
+#include "ldm/planner.hpp"
+
+namespace {
+
+using namespace ldm;
+
+Model model(std::uint32_t w_urad, std::uint32_t zeta_ppm) {
+  return make_model(ModelSpec{w_urad, zeta_ppm, 66'666'667, 100}).value();
+}
+
+void BM_PlanOptimal_Default10mm(benchmark::State& state) {
+  const Model m = model(50'000'000, 700'000);
+  for (auto _ : state) {
+    auto plan = plan_optimal(m, State{}, PositionNm{10'000'000}, Duty::full());
+    benchmark::DoNotOptimize(plan);
+  }
+}
+BENCHMARK(BM_PlanOptimal_Default10mm);
+
+void BM_PlanOptimal_SlowOverdampedFullStroke(benchmark::State& state) {
+  const Model m = model(5'000'000, 1'500'000);
+  for (auto _ : state) {
+    auto plan = plan_optimal(m, State{-60'000'000, 0}, PositionNm{60'000'000}, Duty::full());
+    benchmark::DoNotOptimize(plan);
+  }
+}
+BENCHMARK(BM_PlanOptimal_SlowOverdampedFullStroke);
+
+void BM_PlanOptimal_MovingStartUndamped(benchmark::State& state) {
+  const Model m = model(200'000'000, 0);
+  for (auto _ : state) {
+    auto plan = plan_optimal(m, State{3'000'000, 9'000'000}, PositionNm{-20'000'000}, Duty::full());
+    benchmark::DoNotOptimize(plan);
+  }
+}
+BENCHMARK(BM_PlanOptimal_MovingStartUndamped);
+
+void BM_MakeModel(benchmark::State& state) {
+  for (auto _ : state) {
+    auto m = make_model(ModelSpec{50'000'000, 700'000, 66'666'667, 100});
+    benchmark::DoNotOptimize(m);
+  }
+}
+BENCHMARK(BM_MakeModel);
+
+struct NullBridge {
+  std::uint32_t period_counts() const noexcept { return 3600; }
+  hal::Status set_compare(std::uint32_t c) noexcept { last = c; return hal::Status::ok; }
+  hal::Status set_direction(hal::Direction) noexcept { return hal::Status::ok; }
+  hal::Status enable() noexcept { return hal::Status::ok; }
+  void disable() noexcept {}
+  std::uint32_t last = 0;
+};
+
+void BM_ControllerTick(benchmark::State& state) {
+  const Model m = model(50'000'000, 700'000);
+  NullBridge bridge;
+  Controller<NullBridge> ctl{bridge, m, Duty::full()};
+  (void)ctl.move_to(PositionNm{10'000'000});
+  for (auto _ : state) {
+    benchmark::DoNotOptimize(ctl.on_tick());
+  }
+}
+BENCHMARK(BM_ControllerTick);
+
+}  // namespace

@@ -1,0 +1,15 @@
+# Unit and integration tests, run by ctest (GoogleTest, discovered per test case).
+find_package(GTest REQUIRED)
+include(GoogleTest)
+
+# ldm_add_test(<name> SOURCES <files...> LIBS <targets...>)
+function(ldm_add_test name)
+  cmake_parse_arguments(ARG "" "" "SOURCES;LIBS" ${ARGN})
+  add_executable(${name} ${ARG_SOURCES})
+  target_link_libraries(${name} PRIVATE ${ARG_LIBS} GTest::gtest GTest::gtest_main)
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+endfunction()
+
+add_subdirectory(firmware)
+add_subdirectory(host)
+add_subdirectory(sim)

@@ -1,0 +1,16 @@
+# Firmware core tests: fixed point, model, planner, estimator, scheduler; plus a build-time
+# check that the core compiles freestanding with no floating-point registers at all.
+ldm_add_test(test_firmware
+  SOURCES test_fixed.cpp test_model.cpp test_scheduler.cpp test_estimator.cpp
+  LIBS ldm_firmware ldm_hal_fake)
+
+ldm_add_test(test_planner
+  SOURCES test_planner.cpp
+  LIBS ldm_firmware ldm_hal_fake ldm_plant ldm_analysis)
+
+# Integer-only guarantee: -mgeneral-regs-only makes any use of float or double a compile error.
+add_library(firmware_freestanding_check OBJECT freestanding_check.cpp)
+target_link_libraries(firmware_freestanding_check PRIVATE ldm_firmware)
+target_compile_options(firmware_freestanding_check PRIVATE
+  -ffreestanding -fno-exceptions -fno-rtti $<$<STREQUAL:${CMAKE_SYSTEM_PROCESSOR},x86_64>:-mgeneral-regs-only>)
+add_dependencies(test_firmware firmware_freestanding_check)
