@@ -1,0 +1,4 @@
+# Host side: the plant model (the judge), analysis, and the Linux programs.
+add_subdirectory(plant)
+add_subdirectory(analysis)
+add_subdirectory(sim)

@@ -1,0 +1,80 @@
+// The host plant model: the independent, double-precision judge of the firmware.
+// It shares no code with the firmware's planner or estimator.
+#pragma once
+
+#include <memory>
+#include <optional>
+#include <string>
+
+namespace ldm::host {
+
+// Physical parameters of the LDM, SI units throughout.
+//   m x'' + c x' + k x = Kf i - friction,   L di/dt = u V - R i - Ke x'
+// where u is the signed PWM duty in [-1, 1]. The ideal model has L = Ke = friction = 0,
+// so i = u V / R and x settles at gain * u with gain = Kf V / (R k).
+struct PlantParams {
+  double mass_kg = 0.0;
+  double damping_ns_per_m = 0.0;
+  double stiffness_n_per_m = 0.0;
+  double force_constant_n_per_a = 0.0;
+  double resistance_ohm = 0.0;
+  double supply_v = 0.0;
+  double inductance_h = 0.0;
+  double back_emf_v_s_per_m = 0.0;
+  double friction_n = 0.0;          // Coulomb friction force magnitude
+  double stop_low_m = -1.0;         // hard end stops of the stroke (inelastic)
+  double stop_high_m = 1.0;
+
+  double natural_frequency_rad_s() const;  // sqrt(k / m)
+  double damping_ratio() const;            // c / (2 sqrt(k m))
+  double gain_m_per_duty() const;          // Kf V / (R k): rest position per unit duty
+  // A message naming the first invalid parameter, or nothing when all are valid.
+  std::optional<std::string> validate() const;
+};
+
+// The documented default plant: fitted to the paper's Table 1 (see host/analysis/fit.hpp).
+PlantParams default_plant();
+// The paper's "highest possible" first-stage duty, fitted together with the default plant.
+double default_duty_max();
+
+enum class PwmModel { averaged, switching };
+
+struct PlantState {
+  double x_m = 0.0;
+  double v_mps = 0.0;
+  double current_a = 0.0;
+};
+
+// A plant advanced by the caller with a duty held constant over each step.
+class Plant {
+ public:
+  virtual ~Plant() = default;
+  virtual void reset(const PlantState& state) = 0;
+  // Advance by dt_s seconds with the signed duty (in [-1, 1]) held constant. A zero step does
+  // nothing; throws std::invalid_argument for dt_s < 0, a non-finite value or |duty| > 1.
+  virtual void advance(double dt_s, double duty) = 0;
+  virtual PlantState state() const = 0;
+  virtual double time_s() const = 0;  // time advanced since the last reset
+};
+
+// Ideal model solved exactly (zero-order hold, closed-form matrix exponential), any damping ratio.
+// Ignores inductance, back-EMF, friction and the end stops; current_a is duty V / R of the
+// last step. Throws std::invalid_argument with validate()'s message for invalid params.
+std::unique_ptr<Plant> make_ideal_plant(const PlantParams& params);
+
+struct FullModelOptions {
+  PwmModel pwm_model = PwmModel::averaged;
+  double pwm_hz = 20000.0;   // switching frequency; PWM periods are aligned to t = 0
+  double rel_tol = 1e-8;     // error control of the adaptive integrator
+  double abs_tol_m = 1e-12;
+};
+
+// Full model: inductance, back-EMF, Coulomb friction with stiction, end stops, and either
+// averaged or switching PWM, integrated by an error-controlled Dormand-Prince 5(4) method.
+// Switching is sign-magnitude with slow decay: sign(duty) V for the first |duty| of each period,
+// then 0 V. With inductance 0 the current is algebraic, i = (Vcoil - Ke v) / R. Throws
+// std::invalid_argument for invalid params or options, and from reset() for a position outside
+// the stops; std::runtime_error if the integration breaks down (non-finite state).
+std::unique_ptr<Plant> make_full_plant(const PlantParams& params, const FullModelOptions& options);
+
+}  // namespace ldm::host
