@@ -129,8 +129,8 @@ TEST(Planner, RestToRestOverTheDocumentedRangeIsOptimalAndLandsOnTarget) {
           const host::BangBang& bb = *ref.solution;
           // Switch instants within one tick of the double-precision solve.
           EXPECT_EQ(plan.value().first_sign, bb.first_sign);
-          EXPECT_NEAR(plan.value().switch_q16 / 65536.0, bb.t1_s / kTick, 1.0);
-          EXPECT_NEAR(plan.value().end_q16 / 65536.0, bb.total_s() / kTick, 1.0);
+          EXPECT_NEAR(static_cast<double>(plan.value().switch_q16) / 65536.0, bb.t1_s / kTick, 1.0);
+          EXPECT_NEAR(static_cast<double>(plan.value().end_q16) / 65536.0, bb.total_s() / kTick, 1.0);
           // Played on the exact plant: at rest on target, within the bounds.
           const int n = static_cast<int>(plan.value().end_tick) + 200;
           const Played run = play(p, plan.value().profile, host::PlantState{x0, 0, 0}, n);
@@ -185,8 +185,8 @@ TEST(Planner, RetargetFromAMovingStateEndsAtRestOnTheNewTarget) {
         ASSERT_TRUE(plan.ok()) << to_string(plan.error());
         const auto ref = host::solve_bang_bang({w, zeta, kGain}, 1.0, est.x_nm * 1e-9, est.y_nm * 1e-9 * w, xf);
         ASSERT_TRUE(ref.solution.has_value()) << ref.error;
-        EXPECT_NEAR(plan.value().switch_q16 / 65536.0, ref.solution->t1_s / kTick, 1.0);
-        EXPECT_NEAR(plan.value().end_q16 / 65536.0, ref.solution->total_s() / kTick, 1.0);
+        EXPECT_NEAR(static_cast<double>(plan.value().switch_q16) / 65536.0, ref.solution->t1_s / kTick, 1.0);
+        EXPECT_NEAR(static_cast<double>(plan.value().end_q16) / 65536.0, ref.solution->total_s() / kTick, 1.0);
         const double move = std::fabs(xf - truth.x_m);
         for (std::uint32_t k = 0; k < plan.value().end_tick + 50; ++k) {
           ctl.on_tick();

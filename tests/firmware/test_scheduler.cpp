@@ -151,7 +151,9 @@ TEST(Scheduler, MailboxNeverTearsAProfileUnderConcurrentSubmission) {
   Rig r;
   constexpr int kProfiles = 3000;
   std::atomic<bool> done{false};
+  std::atomic<bool> ticking{false};
   std::thread writer([&] {
+    while (!ticking.load()) std::this_thread::yield();
     for (int i = 1; i <= kProfiles; ++i) {
       Profile p;
       for (int k = 0; k < 7; ++k) p.push(Duty::from_q16(i * 8 + k), Ticks{1});
@@ -162,7 +164,9 @@ TEST(Scheduler, MailboxNeverTearsAProfileUnderConcurrentSubmission) {
   });
   std::int32_t prev = -1;
   int swaps = 0;
-  while (!done.load()) {
+  int after_done = 16;  // ticks after the writer finished: the last profile must play
+  ticking = true;
+  while (!done.load() || after_done-- > 0) {
     const std::int32_t d = r.sched.on_tick().q16();
     if (d == 0 && prev == -1) continue;  // nothing queued yet
     const bool next_in_profile = d == prev + 1 && d % 8 != 0;

@@ -259,7 +259,7 @@ constexpr Expected<OptimalPlan, PlanError> plan_optimal(const Model& m, State st
         if (!detail::solve_cramer(-(std::int64_t{e0.x_nm} * mb.y_nm - std::int64_t{e0.y_nm} * mb.x_nm), det, sh, wa0) ||
             !detail::solve_cramer(-(std::int64_t{ma.x_nm} * e0.y_nm - std::int64_t{ma.y_nm} * e0.x_nm), det, sh, wb0))
           continue;
-          std::int64_t t_lo = 0, t_hi = 0;
+        std::int64_t t_lo = 0, t_hi = 0;
         if (three) {
           // Ratios, Q16, of the response to the second-last tick in the (a, b) basis.
           if (!detail::solve_cramer(-(std::int64_t{mc.x_nm} * mb.y_nm - std::int64_t{mc.y_nm} * mb.x_nm), det, 16, da) ||
