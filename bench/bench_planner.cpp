@@ -13,36 +13,36 @@ Model model(std::uint32_t w_urad, std::uint32_t zeta_ppm) {
   return make_model(ModelSpec{w_urad, zeta_ppm, 66'666'667, 100}).value();
 }
 
-void BM_PlanOptimal_Default10mm(benchmark::State& state) {
-  const Model m = model(50'000'000, 700'000);
+// Inputs pass through DoNotOptimize so the constexpr generator cannot be folded at compile time.
+void plan_loop(benchmark::State& state, const Model& m, State start, std::int32_t target_nm) {
   for (auto _ : state) {
-    auto plan = plan_optimal(m, State{}, PositionNm{10'000'000}, Duty::full());
+    benchmark::DoNotOptimize(start);
+    benchmark::DoNotOptimize(target_nm);
+    auto plan = plan_optimal(m, start, PositionNm{target_nm}, Duty::full());
     benchmark::DoNotOptimize(plan);
   }
+}
+
+void BM_PlanOptimal_Default10mm(benchmark::State& state) {
+  plan_loop(state, model(50'000'000, 700'000), State{}, 10'000'000);
 }
 BENCHMARK(BM_PlanOptimal_Default10mm);
 
 void BM_PlanOptimal_SlowOverdampedFullStroke(benchmark::State& state) {
-  const Model m = model(5'000'000, 1'500'000);
-  for (auto _ : state) {
-    auto plan = plan_optimal(m, State{-60'000'000, 0}, PositionNm{60'000'000}, Duty::full());
-    benchmark::DoNotOptimize(plan);
-  }
+  plan_loop(state, model(5'000'000, 1'500'000), State{-60'000'000, 0}, 60'000'000);
 }
 BENCHMARK(BM_PlanOptimal_SlowOverdampedFullStroke);
 
 void BM_PlanOptimal_MovingStartUndamped(benchmark::State& state) {
-  const Model m = model(200'000'000, 0);
-  for (auto _ : state) {
-    auto plan = plan_optimal(m, State{3'000'000, 9'000'000}, PositionNm{-20'000'000}, Duty::full());
-    benchmark::DoNotOptimize(plan);
-  }
+  plan_loop(state, model(200'000'000, 0), State{3'000'000, 9'000'000}, -20'000'000);
 }
 BENCHMARK(BM_PlanOptimal_MovingStartUndamped);
 
 void BM_MakeModel(benchmark::State& state) {
+  ModelSpec spec{50'000'000, 700'000, 66'666'667, 100};
   for (auto _ : state) {
-    auto m = make_model(ModelSpec{50'000'000, 700'000, 66'666'667, 100});
+    benchmark::DoNotOptimize(spec);
+    auto m = make_model(spec);
     benchmark::DoNotOptimize(m);
   }
 }

@@ -1,0 +1,35 @@
+# ldm-sim: the simulator (firmware in the loop with the host plant) and the paper reproduction.
+find_package(CLI11 CONFIG REQUIRED)
+find_package(tomlplusplus REQUIRED)
+find_package(nlohmann_json REQUIRED)
+
+add_library(ldm_sim STATIC src/runner.cpp)
+target_include_directories(ldm_sim PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_link_libraries(ldm_sim PUBLIC ldm_firmware ldm_hal_fake ldm_plant ldm_analysis)
+
+add_executable(ldm-sim
+  src/main.cpp
+  src/options.cpp
+  src/plant_file.cpp
+  src/output.cpp
+  src/paper.cpp)
+target_link_libraries(ldm-sim PRIVATE ldm_sim CLI11::CLI11 tomlplusplus::tomlplusplus
+                      nlohmann_json::nlohmann_json)
+# The plot script is found next to the binary (copied there below) or, failing that, at its
+# source path as this build saw it.
+target_compile_definitions(ldm-sim PRIVATE
+  LDM_VERSION="${PROJECT_VERSION}"
+  LDM_PLOT_SCRIPT_SOURCE="${CMAKE_CURRENT_SOURCE_DIR}/plot_paper.py")
+
+if(CMAKE_RUNTIME_OUTPUT_DIRECTORY)
+  set(ldm_sim_bin_dir ${CMAKE_RUNTIME_OUTPUT_DIRECTORY})
+else()
+  set(ldm_sim_bin_dir ${CMAKE_CURRENT_BINARY_DIR})
+endif()
+add_custom_command(
+  OUTPUT ${ldm_sim_bin_dir}/plot_paper.py
+  COMMAND ${CMAKE_COMMAND} -E copy ${CMAKE_CURRENT_SOURCE_DIR}/plot_paper.py ${ldm_sim_bin_dir}/plot_paper.py
+  DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/plot_paper.py
+  COMMENT "Copying plot_paper.py next to ldm-sim")
+add_custom_target(ldm-sim-plot-script DEPENDS ${ldm_sim_bin_dir}/plot_paper.py)
+add_dependencies(ldm-sim ldm-sim-plot-script)

@@ -1,0 +1,74 @@
+// The closed loop of the simulator: the firmware controller (the same generator, scheduler and
+// estimator every target runs) drives the fake bridge, whose applied duty feeds the host plant.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "ldm/hal/fake_bridge.hpp"
+#include "ldm/host/plant.hpp"
+#include "ldm/model.hpp"
+
+namespace ldm::sim {
+
+enum class ProfileKind { single, dual, triple, quadruple, optimal, stages };
+
+// One stage of an explicit profile: signed duty in [-1, 1] for duration_s (the last holds).
+struct StageSpec {
+  double duty = 0.0;
+  double duration_s = 0.0;
+};
+
+// A target commanded at t_s (seconds from the start of the run).
+struct MoveCommand {
+  double t_s = 0.0;
+  double target_m = 0.0;
+};
+
+struct RunConfig {
+  host::PlantParams plant = host::default_plant();
+  double duty_max = 1.0;          // the duty limit, (0, 1]
+  double tick_s = 100e-6;
+  host::PwmModel pwm_model = host::PwmModel::averaged;
+  double pwm_hz = 20000.0;
+  std::uint32_t pwm_counts = 65535;  // compare value of 100 % duty in the fake bridge
+  double from_m = 0.0;            // start at rest here (held by its hold duty before t = 0)
+  ProfileKind kind = ProfileKind::optimal;
+  double t1_s = 0.0, t2_s = 0.0, t3_s = 0.0;  // timings of the paper's kinds
+  std::vector<StageSpec> stages;  // for ProfileKind::stages
+  std::vector<MoveCommand> moves; // at least one
+  double duration_s = 0.2;
+};
+
+// True when the run needs the full model (any non-ideal physics or switching PWM).
+bool needs_full_model(const RunConfig& config);
+
+struct Sample {
+  double t_s, x_m, v_mps, duty, current_a;
+};
+
+// The stages the firmware played for one command, in SI units (last holds: duration 0).
+struct PlayedProfile {
+  double t_s = 0.0;
+  double target_m = 0.0;
+  double start_m = 0.0;           // plant position when the command arrived
+  std::vector<StageSpec> stages;
+};
+
+struct RunResult {
+  std::vector<Sample> samples;    // t = 0 and the end of every tick
+  std::vector<hal::BridgeEvent> events;
+  std::vector<PlayedProfile> profiles;
+  std::string error;              // empty on success; else one line naming the problem
+  bool ok() const { return error.empty(); }
+};
+
+// The firmware's calibration of a host plant for a tick: w, zeta and gain rounded to the
+// fixed-point units; zeta includes the back-EMF damping Kf Ke / R, as a step-response
+// calibration of the real drive would measure it. Returns an empty string, or the reason the plant is outside the range.
+std::string model_spec_for(const host::PlantParams& plant, double tick_s, ModelSpec& out);
+
+RunResult run(const RunConfig& config);
+
+}  // namespace ldm::sim

@@ -1,0 +1,467 @@
+// ldm-sim's command line: CLI11 collects the flags as text, and the checks below turn them into
+// a RunConfig with one-line messages that name the flag, the rule and the value given.
+#include "options.hpp"
+
+#include <CLI/CLI.hpp>
+
+#include <algorithm>
+#include <charconv>
+#include <cmath>
+#include <cstdio>
+#include <map>
+#include <optional>
+#include <string_view>
+#include <vector>
+
+#include "ldm/profile.hpp"
+#include "plant_file.hpp"
+
+#ifndef LDM_VERSION
+#define LDM_VERSION "unknown"
+#endif
+
+namespace ldm::sim::cli {
+namespace {
+
+// Thrown by the checks below, caught in parse(): bad input ends the parse with one message.
+struct Invalid {
+  std::string message;
+};
+
+[[noreturn]] void fail(std::string message) { throw Invalid{std::move(message)}; }
+
+std::string fmt(double value) {
+  char text[32];
+  std::snprintf(text, sizeof text, "%g", value);
+  return text;
+}
+
+std::string_view trim(std::string_view s) {
+  while (!s.empty() && (s.front() == ' ' || s.front() == '\t')) s.remove_prefix(1);
+  while (!s.empty() && (s.back() == ' ' || s.back() == '\t')) s.remove_suffix(1);
+  return s;
+}
+
+// A finite decimal number taking the whole (trimmed) text; a leading '+' is allowed.
+std::optional<double> parse_number(std::string_view text) {
+  text = trim(text);
+  if (text.size() > 1 && text.front() == '+' && text[1] != '-') text.remove_prefix(1);
+  if (text.empty()) return std::nullopt;
+  double value = 0.0;
+  const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), value);
+  if (ec != std::errc{} || end != text.data() + text.size() || !std::isfinite(value))
+    return std::nullopt;
+  return value;
+}
+
+double number_of(const std::string& flag, const std::string& text) {
+  const auto value = parse_number(text);
+  if (!value) fail(flag + ": '" + text + "' is not a number");
+  return *value;
+}
+
+// Splits on ',' keeping empty pieces, so "15:10," has an (empty, reported) second stage.
+std::vector<std::string_view> split_list(std::string_view text) {
+  std::vector<std::string_view> parts;
+  std::size_t begin = 0;
+  for (;;) {
+    const std::size_t comma = text.find(',', begin);
+    parts.push_back(text.substr(begin, comma == std::string_view::npos ? text.npos : comma - begin));
+    if (comma == std::string_view::npos) break;
+    begin = comma + 1;
+  }
+  return parts;
+}
+
+// The number of whole ticks in a duration given in ms, or the reason it is not one.
+std::uint32_t whole_ticks(const std::string& what, double ms, double tick_us) {
+  if (!(ms > 0.0)) fail(what + ": must be > 0 ms (got " + fmt(ms) + ")");
+  const double ticks = ms * 1e3 / tick_us;
+  const double rounded = std::round(ticks);
+  if (std::fabs(ticks - rounded) > 1e-6 * std::max(1.0, rounded))
+    fail(what + ": " + fmt(ms) + " ms is not a whole number of " + fmt(tick_us) + " us ticks");
+  if (rounded > 4294967295.0) fail(what + ": " + fmt(ms) + " ms is too long");
+  return static_cast<std::uint32_t>(rounded);
+}
+
+// Every value ldm-sim takes from the flags, as given (text is parsed by the checks).
+struct Flags {
+  std::string plant_file;
+  std::vector<std::pair<const PlantField*, std::string>> plant_values;  // one per field flag
+  std::string duty_max_pct, tick_us = "100", pwm_hz = "20000", pwm_model = "averaged";
+  std::string from_mm = "0", target_mm, profile = "optimal";
+  std::string t1_ms = "20", t2_ms = "8", t3_ms = "2";  // the paper's timings
+  std::string stages, moves, duration_ms, csv;
+  bool json = false;
+  std::string out_dir = "paper-out";
+  std::map<std::string, CLI::Option*> given;  // flag name -> option, to ask count()
+};
+
+bool was_given(const Flags& f, const std::string& name) {
+  const auto it = f.given.find(name);
+  return it != f.given.end() && it->second->count() > 0;
+}
+
+struct Limits {
+  double gain_m_per_duty;
+  double duty_max;
+  double stop_low_m, stop_high_m;
+};
+
+// A position the profile must hold at rest: strictly inside the duty limit, within the stroke.
+void check_holdable(const std::string& what, double x_m, const Limits& lim) {
+  const double hold = x_m / lim.gain_m_per_duty;
+  if (std::fabs(hold) >= lim.duty_max) {
+    char text[200];
+    std::snprintf(text, sizeof text,
+                  "%.6g mm needs a hold duty of %.4g %%, beyond the duty limit of %.4g %% "
+                  "(see --duty-max)",
+                  x_m * 1e3, hold * 100.0, lim.duty_max * 100.0);
+    fail(what + ": " + text);
+  }
+  if (x_m < lim.stop_low_m || x_m > lim.stop_high_m)
+    fail(what + ": " + fmt(x_m * 1e3) + " mm is outside the stroke " + fmt(lim.stop_low_m * 1e3) +
+         ".." + fmt(lim.stop_high_m * 1e3) + " mm");
+}
+
+std::vector<StageSpec> parse_stages(const std::string& text, double tick_us, double duty_max) {
+  const std::string flag = "--stages";
+  if (trim(text).empty())
+    fail(flag + ": empty (expected \"D1:T1,D2:T2,...,Dn\": duty in %, duration in ms; the last "
+                "stage holds)");
+  const auto parts = split_list(text);
+  if (parts.size() > Profile::kCapacity)
+    fail(flag + ": at most " + std::to_string(Profile::kCapacity) + " stages (got " +
+         std::to_string(parts.size()) + ")");
+  std::vector<StageSpec> stages;
+  for (std::size_t i = 0; i < parts.size(); ++i) {
+    const std::string where = flag + ": stage " + std::to_string(i + 1);
+    const std::string_view item = trim(parts[i]);
+    const bool last = i + 1 == parts.size();
+    if (item.empty()) fail(where + " is empty in \"" + text + "\"");
+    const std::size_t colon = item.find(':');
+    const std::string_view duty_text = item.substr(0, colon);
+    const auto duty_pct = parse_number(duty_text);
+    if (!duty_pct) fail(where + ": duty '" + std::string(duty_text) + "' is not a number (percent)");
+    if (std::fabs(*duty_pct) > duty_max * 100.0 + 1e-9)
+      fail(where + ": duty " + fmt(*duty_pct) + " % is beyond the duty limit of " +
+           fmt(duty_max * 100.0) + " % (see --duty-max)");
+    StageSpec s;
+    s.duty = *duty_pct / 100.0;
+    if (colon == std::string_view::npos) {
+      if (!last) fail(where + " '" + std::string(item) + "' needs a duration (DUTY:MS); only the last stage holds");
+    } else {
+      const std::string_view ms_text = item.substr(colon + 1);
+      const auto ms = parse_number(ms_text);
+      if (!ms) fail(where + ": duration '" + std::string(ms_text) + "' is not a number (ms)");
+      if (last)
+        fail(where + " '" + std::string(item) + "' is the hold stage: give it no duration (e.g. \"" +
+             std::string(duty_text) + "\")");
+      s.duration_s = whole_ticks(where, *ms, tick_us) * tick_us * 1e-6;
+    }
+    stages.push_back(s);
+  }
+  return stages;
+}
+
+std::vector<MoveCommand> parse_moves(const std::string& text, double tick_us, const Limits& lim) {
+  const std::string flag = "--moves";
+  if (trim(text).empty()) fail(flag + ": empty (expected \"T_MS:TARGET_MM,...\")");
+  std::vector<MoveCommand> moves;
+  const auto parts = split_list(text);
+  for (std::size_t i = 0; i < parts.size(); ++i) {
+    const std::string where = flag + ": move " + std::to_string(i + 1);
+    const std::string_view item = trim(parts[i]);
+    if (item.empty()) fail(where + " is empty in \"" + text + "\"");
+    const std::size_t colon = item.find(':');
+    if (colon == std::string_view::npos)
+      fail(where + " '" + std::string(item) + "' must be T_MS:TARGET_MM");
+    const std::string_view t_text = item.substr(0, colon);
+    const std::string_view x_text = item.substr(colon + 1);
+    const auto t_ms = parse_number(t_text);
+    const auto x_mm = parse_number(x_text);
+    if (!t_ms) fail(where + ": time '" + std::string(t_text) + "' is not a number (ms)");
+    if (!x_mm) fail(where + ": target '" + std::string(x_text) + "' is not a number (mm)");
+    if (*t_ms < 0.0) fail(where + ": time must be >= 0 ms (got " + fmt(*t_ms) + ")");
+    const std::uint32_t ticks = *t_ms == 0.0 ? 0 : whole_ticks(where + " time", *t_ms, tick_us);
+    const double t_s = ticks * tick_us * 1e-6;
+    if (!moves.empty() && !(t_s > moves.back().t_s))
+      fail(where + ": time " + fmt(*t_ms) + " ms must be after the previous move's " +
+           fmt(moves.back().t_s * 1e3) + " ms");
+    check_holdable(where + " target", *x_mm * 1e-3, lim);
+    moves.push_back(MoveCommand{t_s, *x_mm * 1e-3});
+  }
+  return moves;
+}
+
+ProfileKind kind_of(const std::string& name) {
+  static const std::map<std::string, ProfileKind> kinds{
+      {"single", ProfileKind::single},       {"dual", ProfileKind::dual},
+      {"triple", ProfileKind::triple},       {"quadruple", ProfileKind::quadruple},
+      {"optimal", ProfileKind::optimal},
+  };
+  const auto it = kinds.find(name);
+  if (it == kinds.end())
+    fail("--profile: must be single, dual, triple, quadruple or optimal (got '" + name + "')");
+  return it->second;
+}
+
+// How many of t1, t2, t3 a kind uses.
+int timings_used(ProfileKind kind) {
+  switch (kind) {
+    case ProfileKind::dual: return 1;
+    case ProfileKind::triple: return 2;
+    case ProfileKind::quadruple: return 3;
+    default: return 0;
+  }
+}
+
+SimOptions build(const Flags& f) {
+  SimOptions s;
+  RunConfig& c = s.run;
+
+  c.plant = host::default_plant();
+  if (was_given(f, "--plant")) {
+    if (auto bad = read_plant_file(f.plant_file, c.plant)) fail("--plant " + f.plant_file + ": " + *bad);
+  }
+  for (const auto& [field, text] : f.plant_values) {
+    if (!was_given(f, field->flag)) continue;
+    const double value = number_of(field->flag, text);
+    if (auto bad = check_plant_value(*field, value)) fail(std::string(field->flag) + ": " + *bad);
+    c.plant.*(field->member) = value;
+  }
+  if (auto bad = c.plant.validate()) fail("plant: " + *bad);
+
+  const double tick_us = number_of("--tick-us", f.tick_us);
+  if (!(tick_us >= 20.0 && tick_us <= 1000.0) || tick_us != std::round(tick_us))
+    fail("--tick-us: must be a whole number of microseconds in 20..1000 (got " + fmt(tick_us) + ")");
+  c.tick_s = tick_us * 1e-6;
+  ModelSpec spec;
+  if (std::string bad = model_spec_for(c.plant, c.tick_s, spec); !bad.empty())
+    fail("plant: " + bad + " (the firmware's model range)");
+
+  const double duty_max_pct =
+      was_given(f, "--duty-max") ? number_of("--duty-max", f.duty_max_pct) : host::default_duty_max() * 100.0;
+  if (!(duty_max_pct > 0.0 && duty_max_pct <= 100.0))
+    fail("--duty-max: must be in (0, 100] % (got " + fmt(duty_max_pct) + ")");
+  c.duty_max = duty_max_pct / 100.0;
+
+  if (f.pwm_model == "averaged") {
+    c.pwm_model = host::PwmModel::averaged;
+  } else if (f.pwm_model == "switching") {
+    c.pwm_model = host::PwmModel::switching;
+  } else {
+    fail("--pwm-model: must be averaged or switching (got '" + f.pwm_model + "')");
+  }
+  c.pwm_hz = number_of("--pwm-hz", f.pwm_hz);
+  // The switching model integrates every PWM edge: a bound keeps a run from taking hours.
+  if (!(c.pwm_hz > 0.0 && c.pwm_hz <= 1e6)) fail("--pwm-hz: must be in (0, 1e6] Hz (got " + fmt(c.pwm_hz) + ")");
+
+  // The profile: a paper kind or optimal, or explicit stages.
+  const bool stages_given = was_given(f, "--stages");
+  double transient_s = 0.0;  // known length of the stages before the hold, for the run length
+  if (stages_given) {
+    if (was_given(f, "--profile")) fail("--stages: cannot be combined with --profile (the stages are the profile)");
+    c.kind = ProfileKind::stages;
+    s.profile_name = "stages";
+    c.stages = parse_stages(f.stages, tick_us, c.duty_max);
+    for (const StageSpec& st : c.stages) transient_s += st.duration_s;
+  } else {
+    c.kind = kind_of(f.profile);
+    s.profile_name = f.profile;
+  }
+  const int used = timings_used(c.kind);
+  const std::string* timing_text[] = {&f.t1_ms, &f.t2_ms, &f.t3_ms};
+  double* timing_s[] = {&c.t1_s, &c.t2_s, &c.t3_s};
+  for (int i = 0; i < 3; ++i) {
+    const std::string flag = "--t" + std::to_string(i + 1) + "-ms";
+    if (i >= used) {
+      if (was_given(f, flag)) {
+        static const char* const users[] = {"dual, triple or quadruple", "triple or quadruple", "quadruple"};
+        fail(flag + ": only --profile " + std::string(users[i]) + " uses it");
+      }
+      continue;
+    }
+    const auto idx = static_cast<std::size_t>(i);
+    const std::uint32_t ticks = whole_ticks(flag, number_of(flag, *timing_text[idx]), tick_us);
+    *timing_s[idx] = ticks * c.tick_s;
+    transient_s += *timing_s[idx];
+  }
+
+  const Limits lim{c.plant.gain_m_per_duty(), c.duty_max, c.plant.stop_low_m, c.plant.stop_high_m};
+  c.from_m = number_of("--from-mm", f.from_mm) * 1e-3;
+  check_holdable("--from-mm", c.from_m, lim);
+
+  // The targets: a sequence, one target, or the rest position of the explicit stages' hold.
+  if (was_given(f, "--moves")) {
+    if (was_given(f, "--target-mm")) fail("--target-mm: cannot be combined with --moves (give each target in --moves)");
+    if (stages_given) fail("--moves: cannot be combined with --stages");
+    c.moves = parse_moves(f.moves, tick_us, lim);
+  } else if (was_given(f, "--target-mm")) {
+    const double target_m = number_of("--target-mm", f.target_mm) * 1e-3;
+    if (stages_given) {
+      // Only the metrics' reference: the stages decide where the coil goes.
+      if (target_m < lim.stop_low_m || target_m > lim.stop_high_m)
+        fail("--target-mm: " + fmt(target_m * 1e3) + " mm is outside the stroke");
+    } else {
+      check_holdable("--target-mm", target_m, lim);
+    }
+    c.moves = {MoveCommand{0.0, target_m}};
+  } else if (stages_given) {
+    c.moves = {MoveCommand{0.0, lim.gain_m_per_duty * c.stages.back().duty}};
+  } else {
+    fail("no target: give --target-mm, --moves or --stages");
+  }
+
+  const double last_move_s = c.moves.back().t_s;
+  if (was_given(f, "--duration-ms")) {
+    const double ms = number_of("--duration-ms", f.duration_ms);
+    if (!(ms > 0.0)) fail("--duration-ms: must be > 0 ms (got " + fmt(ms) + ")");
+    c.duration_s = ms * 1e-3;
+    if (!(c.duration_s >= last_move_s + c.tick_s))
+      fail("--duration-ms: " + fmt(ms) + " ms ends before the last move command at " +
+           fmt(last_move_s * 1e3) + " ms has run a tick");
+  } else {
+    c.duration_s = last_move_s + transient_s + kSettleMarginS;
+  }
+  // One sample per tick is kept in memory (and in the CSV).
+  constexpr double kMaxTicks = 2e6;
+  if (c.duration_s / c.tick_s > kMaxTicks)
+    fail("--duration-ms: at most " + fmt(kMaxTicks) + " ticks (" + fmt(kMaxTicks * tick_us * 1e-3) +
+         " ms at " + fmt(tick_us) + " us)");
+
+  if (was_given(f, "--csv") && f.csv.empty()) fail("--csv: empty file name");
+  s.csv_path = f.csv;
+  s.json = f.json;
+  return s;
+}
+
+// One line: CLI11's messages are single sentences, but make sure.
+std::string one_line(std::string text) {
+  for (char& ch : text) {
+    if (ch == '\n' || ch == '\r') ch = ' ';
+  }
+  while (!text.empty() && text.back() == ' ') text.pop_back();
+  return text;
+}
+
+constexpr const char* kFooter = R"(
+Profiles: the paper's kinds drive at the duty limit toward the target for t1, reverse at minus the
+limit for t2, drive again for t3, then hold at target/gain; optimal is the time-optimal move.
+--stages "D1:T1,D2:T2,...,Dn": signed duty in %, duration in ms (whole ticks); the last stage holds
+  (write --stages=-30:5,15 when the first duty is negative). Metrics then use --target-mm if given,
+  else the rest position of Dn.
+--moves "T_MS:TARGET_MM,...": targets commanded at increasing times (a retarget may land mid-move).
+--plant FILE: TOML with a [plant] table of mass_kg, damping_ns_per_m, stiffness_n_per_m,
+  force_constant_n_per_a, resistance_ohm, supply_v, inductance_h, back_emf_v_s_per_m, friction_n,
+  stop_low_m, stop_high_m; missing keys keep the default plant's value; flags override the file.
+The ideal model runs when inductance, back-EMF and friction are 0 and PWM is averaged, otherwise
+the full model: the default plant has all three (add --inductance 0 --back-emf 0 --friction 0 for
+the paper's ideal model). Default run length: 250 ms after the last command plus the stages' length.
+Exit status: 0 ok, 1 runtime failure (e.g. cannot write the CSV), 2 bad input.
+Examples:
+  ldm-sim --target-mm 10 --json
+  ldm-sim --profile quadruple --t1-ms 20 --t2-ms 8 --t3-ms 2 --target-mm 10 --csv quad.csv
+  ldm-sim --stages 55:20,15 --inductance 0 --back-emf 0 --friction 0
+  ldm-sim --moves 0:10,15:4
+  ldm-sim paper --out paper-out)";
+
+}  // namespace
+
+ParseResult parse(int argc, const char* const* argv) {
+  Flags f;
+  CLI::App app{"Sensorless linear DC motor positioning simulator: the firmware's staged PWM duty "
+               "profiles driving the host plant model.",
+               "ldm-sim"};
+  app.set_version_flag("--version", LDM_VERSION);
+  app.footer(kFooter);
+  auto add = [&](const std::string& name, std::string& into, const std::string& type,
+                 const std::string& help, const char* group) {
+    CLI::Option* o = app.add_option(name, into, help)->type_name(type)->group(group);
+    f.given[name] = o;
+    return o;
+  };
+
+  const char* plant_group = "Plant (default: the plant fitted to the paper)";
+  add("--plant", f.plant_file, "FILE", "TOML plant file ([plant] table); flags override it", plant_group);
+  f.plant_values.reserve(plant_fields().size());
+  for (const PlantField& field : plant_fields()) {
+    if (std::string_view(field.flag).empty()) continue;
+    f.plant_values.emplace_back(&field, std::string{});
+    add(field.flag, f.plant_values.back().second, field.value_name,
+        field.help, plant_group);
+  }
+  char duty_help[96];
+  std::snprintf(duty_help, sizeof duty_help, "duty limit in %% (default %.4g, the paper's fitted first-stage duty)",
+                host::default_duty_max() * 100.0);
+  add("--duty-max", f.duty_max_pct, "PCT", duty_help, plant_group);
+  add("--tick-us", f.tick_us, "US", "scheduler tick, whole us in 20..1000 (default 100)", plant_group);
+  add("--pwm-hz", f.pwm_hz, "HZ", "PWM frequency for --pwm-model switching (default 20000)", plant_group);
+  add("--pwm-model", f.pwm_model, "averaged|switching", "PWM model (default averaged)", plant_group);
+
+  const char* move_group = "Move";
+  add("--from-mm", f.from_mm, "MM", "start at rest here (default 0)", move_group);
+  add("--target-mm", f.target_mm, "MM", "target position", move_group);
+  add("--profile", f.profile, "single|dual|triple|quadruple|optimal", "profile kind (default optimal)", move_group);
+  add("--t1-ms", f.t1_ms, "MS", "first stage of dual/triple/quadruple (default 20, the paper's)", move_group);
+  add("--t2-ms", f.t2_ms, "MS", "reversal stage of triple/quadruple (default 8)", move_group);
+  add("--t3-ms", f.t3_ms, "MS", "second drive stage of quadruple (default 2)", move_group);
+  add("--stages", f.stages, "\"D1:T1,...,Dn\"", "explicit stages: duty %:ms, the last holds", move_group);
+  add("--moves", f.moves, "\"T_MS:MM,...\"", "a sequence of targets commanded at the given times", move_group);
+
+  const char* out_group = "Output";
+  add("--duration-ms", f.duration_ms, "MS", "length of the run (default: see below)", out_group);
+  add("--csv", f.csv, "FILE", "write every sample: t_s,x_m,v_mps,duty,current_a", out_group);
+  f.given["--json"] = app.add_flag("--json", f.json, "print one JSON object with the metrics and stages")->group(out_group);
+
+  CLI::App* paper = app.add_subcommand(
+      "paper", "Reproduce the paper: Table 1 side by side, the fit, the optimal profile, Figures 8-11 as PNG");
+  paper->add_option("--out", f.out_dir, "output directory for CSVs and PNGs (default paper-out)")->type_name("DIR");
+  paper->footer(
+      "\nRuns the default plant with the default duty limit: Table 1 (paper vs ours, ideal model), the fit\n"
+      "and its residuals, the optimal profile (ideal and full model), then CSVs, figures.json and the PNGs\n"
+      "fig08_single, fig09_dual, fig10_triple, fig11_quadruple and fig_optimal_vs_paper in DIR.\n"
+      "The PNGs are drawn by plot_paper.py with /usr/bin/python3 (or $LDM_PYTHON) and matplotlib:\n"
+      "install python3-matplotlib (scripts/setup-debian.sh does). Exit status 1 if anything fails.");
+  app.require_subcommand(0, 1);
+
+  ParseResult r;
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::CallForHelp&) {
+    r.text = app.help();
+    return r;
+  } catch (const CLI::CallForAllHelp&) {
+    r.text = app.help("", CLI::AppFormatMode::All);
+    return r;
+  } catch (const CLI::CallForVersion& e) {
+    r.text = std::string(e.what()) + "\n";
+    return r;
+  } catch (const CLI::ParseError& e) {
+    r.exit_status = 2;
+    r.text = one_line("ldm-sim: " + std::string(e.what()));
+    return r;
+  }
+
+  try {
+    if (paper->parsed()) {
+      // The paper is reproduced on the default plant with the default limit, nothing else.
+      for (const auto& [name, option] : f.given) {
+        if (option->count() > 0) fail("paper: " + name + " does not apply (paper mode runs the default plant)");
+      }
+      r.mode = Mode::paper;
+      if (f.out_dir.empty()) fail("paper: --out: empty directory name");
+      r.paper.out_dir = f.out_dir;
+      return r;
+    }
+    r.sim = build(f);
+    r.mode = Mode::simulate;
+  } catch (const Invalid& bad) {
+    r.mode = Mode::exit;
+    r.exit_status = 2;
+    r.text = one_line("ldm-sim: " + bad.message);
+  }
+  return r;
+}
+
+}  // namespace ldm::sim::cli

@@ -1,0 +1,41 @@
+// ldm-sim's command line: parsing (CLI11) and validation of every flag into a RunConfig, or a
+// help text, or the one-line message that names what is wrong.
+#pragma once
+
+#include <filesystem>
+#include <string>
+
+#include "ldm/sim/runner.hpp"
+
+namespace ldm::sim::cli {
+
+// A simulation run as the flags describe it.
+struct SimOptions {
+  RunConfig run;
+  std::string profile_name;      // single|dual|triple|quadruple|optimal|stages
+  std::string csv_path;          // empty: no CSV
+  bool json = false;
+};
+
+struct PaperOptions {
+  std::filesystem::path out_dir = "paper-out";
+};
+
+enum class Mode { simulate, paper, exit };
+
+struct ParseResult {
+  Mode mode = Mode::exit;
+  SimOptions sim;
+  PaperOptions paper;
+  // Mode::exit only: 0 with `text` for stdout (--help, --version), or 2 with `text` the
+  // one-line message for stderr (already prefixed "ldm-sim: ").
+  int exit_status = 0;
+  std::string text;
+};
+
+// Default run length after the last move command (plus the explicit stages' length).
+inline constexpr double kSettleMarginS = 0.250;
+
+ParseResult parse(int argc, const char* const* argv);
+
+}  // namespace ldm::sim::cli

@@ -1,0 +1,153 @@
+// ldm-sim's outputs: CSV of the samples, metrics of the last move, JSON report and summary.
+#include "output.hpp"
+
+#include <cerrno>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <memory>
+#include <vector>
+
+namespace ldm::sim::cli {
+namespace {
+
+// JSON has no NaN: an undefined figure (never settled) is null.
+nlohmann::json number_or_null(double value) {
+  if (std::isfinite(value)) return value;
+  return nullptr;
+}
+
+std::string format(const char* pattern, double value) {
+  char text[64];
+  std::snprintf(text, sizeof text, pattern, value);
+  return text;
+}
+
+// "12.34 ms", or a word for an undefined figure.
+std::string ms_or(double seconds, const char* undefined) {
+  return std::isfinite(seconds) ? format("%.2f ms", seconds * 1e3) : undefined;
+}
+
+std::string pct_or(double pct) { return std::isfinite(pct) ? format("%.2f %%", pct) : "n/a"; }
+
+const char* pwm_name(host::PwmModel m) { return m == host::PwmModel::switching ? "switching" : "averaged"; }
+
+}  // namespace
+
+host::StepMetrics last_move_metrics(const RunResult& result) {
+  const double nan = std::nan("");
+  if (result.profiles.empty()) return host::StepMetrics{nan, nan, nan, nan, nan};
+  const PlayedProfile& last = result.profiles.back();
+  std::vector<double> t_s;
+  std::vector<double> x_m;
+  t_s.reserve(result.samples.size());
+  x_m.reserve(result.samples.size());
+  for (const Sample& s : result.samples) {
+    t_s.push_back(s.t_s);
+    x_m.push_back(s.x_m);
+  }
+  return host::step_metrics(t_s, x_m, last.t_s, last.start_m, last.target_m);
+}
+
+std::optional<std::string> write_csv(const std::filesystem::path& path, std::span<const Sample> samples) {
+  const auto closer = [](std::FILE* f) { std::fclose(f); };
+  std::unique_ptr<std::FILE, decltype(closer)> file{std::fopen(path.c_str(), "w"), closer};
+  if (!file) return "cannot write " + path.string() + ": " + std::strerror(errno);
+  bool ok = std::fputs("t_s,x_m,v_mps,duty,current_a\n", file.get()) >= 0;
+  // 12 significant digits: far below any tolerance a comparison of runs needs.
+  for (const Sample& s : samples) {
+    if (!ok) break;
+    ok = std::fprintf(file.get(), "%.12g,%.12g,%.12g,%.12g,%.12g\n", s.t_s, s.x_m, s.v_mps, s.duty,
+                      s.current_a) > 0;
+  }
+  const int saved_errno = errno;
+  if (std::fclose(file.release()) != 0 || !ok)
+    return "cannot write " + path.string() + ": " + std::strerror(ok ? errno : saved_errno);
+  return std::nullopt;
+}
+
+nlohmann::json stages_json(const std::vector<StageSpec>& stages) {
+  nlohmann::json list = nlohmann::json::array();
+  for (const StageSpec& s : stages) list.push_back({{"duty_pct", s.duty * 100.0}, {"duration_s", s.duration_s}});
+  return list;
+}
+
+nlohmann::json json_report(const SimOptions& options, const RunResult& result,
+                           const host::StepMetrics& metrics) {
+  const RunConfig& c = options.run;
+  nlohmann::json j;
+  j["rise_time_s"] = number_or_null(metrics.rise_time_s);
+  j["settling_time_s"] = number_or_null(metrics.settling_time_s);
+  j["overshoot_pct"] = number_or_null(metrics.overshoot_pct);
+  j["reverse_pct"] = number_or_null(metrics.reverse_pct);
+  j["steady_state_error_pct"] = number_or_null(metrics.steady_state_error_pct);
+  const PlayedProfile* last = result.profiles.empty() ? nullptr : &result.profiles.back();
+  j["stages"] = last ? stages_json(last->stages) : nlohmann::json::array();
+  j["target_m"] = last ? last->target_m : 0.0;
+  j["start_m"] = last ? last->start_m : c.from_m;
+  j["command_t_s"] = last ? last->t_s : 0.0;
+  j["final_x_m"] = result.samples.empty() ? 0.0 : result.samples.back().x_m;
+  j["profile"] = options.profile_name;
+  j["model"] = needs_full_model(c) ? "full" : "ideal";
+  j["pwm_model"] = pwm_name(c.pwm_model);
+  j["pwm_hz"] = c.pwm_hz;
+  j["duty_max_pct"] = c.duty_max * 100.0;
+  j["tick_s"] = c.tick_s;
+  j["duration_s"] = c.duration_s;
+  nlohmann::json moves = nlohmann::json::array();
+  for (const PlayedProfile& p : result.profiles) {
+    moves.push_back({{"t_s", p.t_s}, {"start_m", p.start_m}, {"target_m", p.target_m},
+                     {"stages", stages_json(p.stages)}});
+  }
+  j["moves"] = moves;
+  const host::PlantParams& p = c.plant;
+  j["plant"] = {
+      {"mass_kg", p.mass_kg},
+      {"damping_ns_per_m", p.damping_ns_per_m},
+      {"stiffness_n_per_m", p.stiffness_n_per_m},
+      {"force_constant_n_per_a", p.force_constant_n_per_a},
+      {"resistance_ohm", p.resistance_ohm},
+      {"supply_v", p.supply_v},
+      {"inductance_h", p.inductance_h},
+      {"back_emf_v_s_per_m", p.back_emf_v_s_per_m},
+      {"friction_n", p.friction_n},
+      {"stop_low_m", p.stop_low_m},
+      {"stop_high_m", p.stop_high_m},
+      {"natural_frequency_rad_s", p.natural_frequency_rad_s()},
+      {"damping_ratio", p.damping_ratio()},
+      {"gain_m_per_duty", p.gain_m_per_duty()},
+  };
+  return j;
+}
+
+std::string summary_text(const SimOptions& options, const RunResult& result,
+                         const host::StepMetrics& metrics) {
+  const RunConfig& c = options.run;
+  std::string out;
+  const bool full = needs_full_model(c);
+  out += options.profile_name + " profile on the " + (full ? "full" : "ideal") + " model (" +
+         pwm_name(c.pwm_model) + " PWM" +
+         (c.pwm_model == host::PwmModel::switching ? format(" at %g Hz", c.pwm_hz) : "") +
+         "), duty limit " + format("%.2f %%", c.duty_max * 100.0) + ", " +
+         format("%g us ticks", c.tick_s * 1e6) + ", " + format("%g ms run\n", c.duration_s * 1e3);
+  for (std::size_t i = 0; i < result.profiles.size(); ++i) {
+    const PlayedProfile& p = result.profiles[i];
+    out += "move " + std::to_string(i + 1) + format(" at %.1f ms: ", p.t_s * 1e3) + format("%.3f", p.start_m * 1e3) + " -> " +
+           format("%.3f mm; stages:", p.target_m * 1e3);
+    for (std::size_t k = 0; k < p.stages.size(); ++k) {
+      const bool hold = k + 1 == p.stages.size();
+      out += format(" %+.2f %%", p.stages[k].duty * 100.0);
+      out += hold ? " hold" : format(" %.2f ms,", p.stages[k].duration_s * 1e3);
+    }
+    out += "\n";
+  }
+  out += "last move: rise " + ms_or(metrics.rise_time_s, "not reached") + ", settling (2 %) " +
+         ms_or(metrics.settling_time_s, "not settled (try a longer --duration-ms)") + ", overshoot " +
+         pct_or(metrics.overshoot_pct) + ", reverse " + pct_or(metrics.reverse_pct) +
+         ", steady-state error " + pct_or(metrics.steady_state_error_pct) + "\n";
+  if (!result.samples.empty())
+    out += format("final position %.4f mm\n", result.samples.back().x_m * 1e3);
+  return out;
+}
+
+}  // namespace ldm::sim::cli

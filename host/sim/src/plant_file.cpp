@@ -1,0 +1,115 @@
+// Reads ldm-sim's TOML plant file and holds the table of plant parameters shared with the flags.
+#include "plant_file.hpp"
+
+#include <array>
+#include <cmath>
+#include <cstdio>
+#include <sstream>
+
+#include <toml++/toml.h>
+
+namespace ldm::sim::cli {
+namespace {
+
+using P = host::PlantParams;
+
+const std::array<PlantField, 11> kFields{{
+    {"mass_kg", "--mass", "KG", "kg", "moving mass in kg", &P::mass_kg, Bound::positive},
+    {"damping_ns_per_m", "--damping", "NS_PER_M", "N s/m", "viscous damping in N s/m",
+     &P::damping_ns_per_m, Bound::non_negative},
+    {"stiffness_n_per_m", "--stiffness", "N_PER_M", "N/m", "spring stiffness in N/m",
+     &P::stiffness_n_per_m, Bound::positive},
+    {"force_constant_n_per_a", "--force-constant", "N_PER_A", "N/A", "force constant Kf in N/A",
+     &P::force_constant_n_per_a, Bound::positive},
+    {"resistance_ohm", "--resistance", "OHM", "ohm", "coil resistance in ohm", &P::resistance_ohm,
+     Bound::positive},
+    {"supply_v", "--supply", "V", "V", "bridge supply voltage in V", &P::supply_v, Bound::positive},
+    {"inductance_h", "--inductance", "H", "H", "coil inductance in H (0 for the ideal model)", &P::inductance_h,
+     Bound::non_negative},
+    {"back_emf_v_s_per_m", "--back-emf", "V_S_PER_M", "V s/m", "back-EMF constant in V s/m (0 for the ideal model)",
+     &P::back_emf_v_s_per_m, Bound::non_negative},
+    {"friction_n", "--friction", "N", "N", "Coulomb friction in N (0 for the ideal model)", &P::friction_n,
+     Bound::non_negative},
+    {"stop_low_m", "", "", "m", "lower end stop in m", &P::stop_low_m, Bound::finite},
+    {"stop_high_m", "", "", "m", "upper end stop in m", &P::stop_high_m, Bound::finite},
+}};
+
+std::string format_value(double value) {
+  char text[32];
+  std::snprintf(text, sizeof text, "%g", value);
+  return text;
+}
+
+std::string describe(const toml::source_region& where) {
+  std::ostringstream os;
+  os << "line " << where.begin.line;
+  return os.str();
+}
+
+}  // namespace
+
+std::span<const PlantField> plant_fields() { return kFields; }
+
+std::optional<std::string> check_plant_value(const PlantField& field, double value) {
+  const bool finite = std::isfinite(value);
+  switch (field.bound) {
+    case Bound::positive:
+      if (finite && value > 0.0) return std::nullopt;
+      return std::string("must be > 0 ") + field.unit + " (got " + format_value(value) + ")";
+    case Bound::non_negative:
+      if (finite && value >= 0.0) return std::nullopt;
+      return std::string("must be >= 0 ") + field.unit + " (got " + format_value(value) + ")";
+    case Bound::finite:
+      if (finite) return std::nullopt;
+      return std::string("must be a finite number of ") + field.unit + " (got " +
+             format_value(value) + ")";
+  }
+  return std::nullopt;
+}
+
+std::optional<std::string> read_plant_file(const std::string& path, host::PlantParams& plant) {
+  toml::table doc;
+  try {
+    doc = toml::parse_file(path);
+  } catch (const toml::parse_error& e) {
+    // toml++ reports an unreadable file the same way, with no position.
+    std::string what{e.description()};
+    if (e.source().begin.line > 0) what = describe(e.source()) + ": " + what;
+    return what;
+  }
+  // Only the [plant] table: anything else is more likely a typo than something to ignore.
+  for (const auto& [name, node] : doc) {
+    if (name.str() != "plant")
+      return describe(node.source()) + ": unknown top-level key '" + std::string(name.str()) +
+             "' (expected only a [plant] table)";
+  }
+  const toml::table* table = doc["plant"].as_table();
+  if (table == nullptr) {
+    if (doc.contains("plant")) return "'plant' must be a table ([plant])";
+    return "no [plant] table";
+  }
+  host::PlantParams read = plant;
+  for (const auto& [name, node] : *table) {
+    const PlantField* field = nullptr;
+    for (const PlantField& f : kFields) {
+      if (name.str() == f.key) field = &f;
+    }
+    if (field == nullptr) {
+      std::string known;
+      for (const PlantField& f : kFields) known += std::string(known.empty() ? "" : ", ") + f.key;
+      return describe(node.source()) + ": unknown key plant." + std::string(name.str()) +
+             " (known: " + known + ")";
+    }
+    // Integers are accepted as numbers (supply_v = 12); booleans and strings are not.
+    if (!node.is_number())
+      return describe(node.source()) + ": plant." + field->key + " must be a number";
+    const double value = node.value<double>().value_or(0.0);
+    if (auto bad = check_plant_value(*field, value))
+      return describe(node.source()) + ": plant." + field->key + ": " + *bad;
+    read.*(field->member) = value;
+  }
+  plant = read;
+  return std::nullopt;
+}
+
+}  // namespace ldm::sim::cli

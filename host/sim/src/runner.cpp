@@ -1,0 +1,205 @@
+// The simulator's closed loop: firmware controller -> fake bridge -> host plant, tick by tick.
+#include "ldm/sim/runner.hpp"
+
+#include <cmath>
+#include <memory>
+#include <sstream>
+#include <stdexcept>
+
+#include "ldm/controller.hpp"
+
+namespace ldm::sim {
+namespace {
+
+Duty to_duty(double fraction) {
+  return Duty::from_q16(static_cast<std::int32_t>(std::lround(fraction * Duty::kOne)));
+}
+
+double to_fraction(Duty d) { return static_cast<double>(d.q16()) / Duty::kOne; }
+
+Ticks to_ticks(double seconds, double tick_s) {
+  return Ticks{static_cast<std::uint32_t>(std::lround(seconds / tick_s))};
+}
+
+std::string fmt(double v) {
+  std::ostringstream os;
+  os << v;
+  return os.str();
+}
+
+// Builds the profile a command plays, or explains why it cannot.
+struct Built {
+  Profile profile;
+  std::string error;
+};
+
+Built build_profile(const RunConfig& c, Controller<hal::FakeBridge>& ctl, double target_m) {
+  Built b;
+  const double gain = c.plant.gain_m_per_duty();
+  const double hold = target_m / gain;
+  if (c.kind != ProfileKind::stages && std::fabs(hold) >= c.duty_max) {
+    b.error = "target " + fmt(target_m * 1e3) + " mm needs a hold duty of " + fmt(hold * 100) +
+              " %, beyond the duty limit of " + fmt(c.duty_max * 100) + " %";
+    return b;
+  }
+  const double here_m = ctl.estimate().x_nm * 1e-9;
+  const Duty limit = to_duty(c.duty_max);
+  const Duty drive = target_m >= here_m ? limit : -limit;
+  const Duty hold_d = to_duty(hold);
+  switch (c.kind) {
+    case ProfileKind::single: b.profile = single_stage(hold_d); break;
+    case ProfileKind::dual: b.profile = dual_stage(drive, to_ticks(c.t1_s, c.tick_s), hold_d); break;
+    case ProfileKind::triple:
+      b.profile = triple_stage(drive, to_ticks(c.t1_s, c.tick_s), to_ticks(c.t2_s, c.tick_s), hold_d);
+      break;
+    case ProfileKind::quadruple:
+      b.profile = quadruple_stage(drive, to_ticks(c.t1_s, c.tick_s), to_ticks(c.t2_s, c.tick_s),
+                                  to_ticks(c.t3_s, c.tick_s), hold_d);
+      break;
+    case ProfileKind::stages:
+      for (const StageSpec& s : c.stages) {
+        if (!b.profile.push(to_duty(s.duty), to_ticks(s.duration_s, c.tick_s))) {
+          b.error = "--stages: at most " + std::to_string(Profile::kCapacity) +
+                    " stages with duties within +-100 %";
+          return b;
+        }
+      }
+      break;
+    case ProfileKind::optimal: {
+      const auto plan = plan_optimal(ctl.model(), ctl.estimate(),
+                                     PositionNm{static_cast<std::int32_t>(std::lround(target_m * 1e9))},
+                                     ctl.scheduler().limit());
+      if (!plan.ok()) {
+        b.error = std::string{"optimal profile: "} + to_string(plan.error());
+        return b;
+      }
+      b.profile = plan.value().profile;
+      break;
+    }
+  }
+  return b;
+}
+
+}  // namespace
+
+bool needs_full_model(const RunConfig& c) {
+  return c.plant.inductance_h != 0.0 || c.plant.back_emf_v_s_per_m != 0.0 ||
+         c.plant.friction_n != 0.0 || c.pwm_model == host::PwmModel::switching;
+}
+
+std::string model_spec_for(const host::PlantParams& plant, double tick_s, ModelSpec& out) {
+  const double w = plant.natural_frequency_rad_s();
+  // Calibrated as a step-response measurement would see the drive: with voltage PWM, the
+  // back-EMF current adds Kf Ke / R to the mechanical damping.
+  const double c_eff = plant.damping_ns_per_m +
+                       plant.force_constant_n_per_a * plant.back_emf_v_s_per_m / plant.resistance_ohm;
+  const double zeta = c_eff / (2.0 * std::sqrt(plant.stiffness_n_per_m * plant.mass_kg));
+  const double gain_nm = plant.gain_m_per_duty() * 1e9;
+  const double tick_us = tick_s * 1e6;
+  if (!(w >= 5.0 && w <= 500.0)) return "natural frequency " + fmt(w) + " rad/s is outside 5..500 rad/s";
+  if (!(zeta >= 0.0 && zeta <= 1.5)) return "damping ratio " + fmt(zeta) + " is outside 0..1.5";
+  if (!(gain_nm >= 1e3 && gain_nm <= 536870912.0))
+    return "position gain " + fmt(gain_nm * 1e-6) + " mm per full duty is outside 0.001..536 mm";
+  if (!(tick_us >= 20.0 && tick_us <= 1000.0) || std::fabs(tick_us - std::round(tick_us)) > 1e-9)
+    return "tick " + fmt(tick_us) + " us must be a whole number of microseconds in 20..1000";
+  out = ModelSpec{static_cast<std::uint32_t>(std::lround(w * 1e6)),
+                  static_cast<std::uint32_t>(std::lround(zeta * 1e6)),
+                  static_cast<std::int32_t>(std::lround(gain_nm)),
+                  static_cast<std::uint32_t>(std::lround(tick_us))};
+  const auto model = make_model(out);
+  if (!model.ok()) return to_string(model.error());
+  return {};
+}
+
+static RunResult run_checked(const RunConfig& c);
+
+RunResult run(const RunConfig& c) {
+  // The host plant reports bad arguments (a start outside the end stops, say) by exception;
+  // the simulator turns them into its one-line error.
+  try {
+    return run_checked(c);
+  } catch (const std::exception& e) {
+    RunResult r;
+    r.error = e.what();
+    return r;
+  }
+}
+
+static RunResult run_checked(const RunConfig& c) {
+  RunResult r;
+  if (auto bad = c.plant.validate()) {
+    r.error = *bad;
+    return r;
+  }
+  if (!(c.duty_max > 0.0 && c.duty_max <= 1.0)) {
+    r.error = "duty limit " + fmt(c.duty_max * 100) + " % must be in (0, 100]";
+    return r;
+  }
+  if (c.moves.empty()) {
+    r.error = "no target: give --target-mm or --moves";
+    return r;
+  }
+  ModelSpec spec;
+  if (std::string bad = model_spec_for(c.plant, c.tick_s, spec); !bad.empty()) {
+    r.error = bad;
+    return r;
+  }
+  const auto model = make_model(spec);
+  const double gain = c.plant.gain_m_per_duty();
+  if (std::fabs(c.from_m / gain) >= c.duty_max) {
+    r.error = "start " + fmt(c.from_m * 1e3) + " mm is beyond what the duty limit can hold";
+    return r;
+  }
+
+  hal::FakeClock clock;
+  hal::FakeBridge bridge{clock, c.pwm_counts};
+  const State initial{static_cast<std::int32_t>(std::lround(c.from_m * 1e9)), 0};
+  Controller<hal::FakeBridge> ctl{bridge, model.value(), to_duty(c.duty_max), initial};
+  std::unique_ptr<host::Plant> plant;
+  if (needs_full_model(c)) {
+    host::FullModelOptions opt;
+    opt.pwm_model = c.pwm_model;
+    opt.pwm_hz = c.pwm_hz;
+    plant = host::make_full_plant(c.plant, opt);
+  } else {
+    plant = host::make_ideal_plant(c.plant);
+  }
+  const double hold0 = c.from_m / gain;
+  plant->reset(host::PlantState{c.from_m, 0.0, hold0 * c.plant.supply_v / c.plant.resistance_ohm});
+  // At rest at the start: its hold duty was on before t = 0.
+  ctl.play(single_stage(to_duty(hold0)));
+
+  const auto n_ticks = static_cast<std::uint64_t>(std::ceil(c.duration_s / c.tick_s - 1e-9));
+  r.samples.reserve(n_ticks + 1);
+  r.samples.push_back(Sample{0.0, c.from_m, 0.0, hold0, plant->state().current_a});
+  std::size_t next_move = 0;
+  for (std::uint64_t k = 0; k < n_ticks; ++k) {
+    const double t = static_cast<double>(k) * c.tick_s;
+    while (next_move < c.moves.size() && c.moves[next_move].t_s <= t + 1e-12) {
+      const MoveCommand& mv = c.moves[next_move++];
+      Built b = build_profile(c, ctl, mv.target_m);
+      if (!b.error.empty()) {
+        r.error = b.error;
+        return r;
+      }
+      ctl.play(b.profile);
+      PlayedProfile pp{t, mv.target_m, plant->state().x_m, {}};
+      for (std::size_t i = 0; i < b.profile.size(); ++i) {
+        const bool last = i + 1 == b.profile.size();
+        pp.stages.push_back(StageSpec{to_fraction(b.profile[i].duty),
+                                      last ? 0.0 : b.profile[i].length.count() * c.tick_s});
+      }
+      r.profiles.push_back(std::move(pp));
+    }
+    ctl.on_tick();
+    plant->advance(c.tick_s, bridge.applied_duty());
+    clock.advance();
+    const host::PlantState s = plant->state();
+    r.samples.push_back(Sample{static_cast<double>(k + 1) * c.tick_s, s.x_m, s.v_mps,
+                               bridge.applied_duty(), s.current_a});
+  }
+  r.events = bridge.events();
+  return r;
+}
+
+}  // namespace ldm::sim
