@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <ostream>
 #include <numbers>
 #include <cstdio>
 #include <sstream>
@@ -25,6 +26,9 @@ struct PlantCase {
   double omega_rad_s;
   double zeta;
 };
+
+// Readable parameter in test listings (instead of the raw bytes).
+void PrintTo(const PlantCase& c, std::ostream* os) { *os << "omega " << c.omega_rad_s << " rad/s, zeta " << c.zeta; }
 
 struct Row {
   double t_s, x_m, v_mps, duty, current_a;

@@ -9,6 +9,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "ldm/host/plant.hpp"
 #include "sim_cli.hpp"
 
 namespace ldm::sim::test {
@@ -100,10 +101,23 @@ TEST(JsonReport, PaperKindReportsItsStages) {
   EXPECT_EQ((*j)["model"], "ideal");
 }
 
+// The full model (L, back-EMF, friction, the default plant as given) is not what the plan
+// assumes: the issue asks for overshoot under 5 %; friction alone may hold the coil up to
+// friction / k from its rest point, so the steady-state bound widens by that much.
+void expect_full_model_bounds(const nlohmann::json& j) {
+  const ldm::host::PlantParams p = ldm::host::default_plant();
+  const double move_m = std::fabs(j.at("target_m").get<double>() - j.at("start_m").get<double>());
+  const double friction_band_pct = 100.0 * p.friction_n / p.stiffness_n_per_m / move_m;
+  EXPECT_EQ(j.at("model"), "full");
+  EXPECT_LT(figure(j, "settling_time_s"), 0.8 * kPaperQuadrupleSettleS) << brief(j);
+  EXPECT_LT(figure(j, "overshoot_pct"), 5.0) << brief(j);
+  EXPECT_LE(figure(j, "steady_state_error_pct"), 0.5 + friction_band_pct) << brief(j);
+}
+
 TEST(OptimalProfile, BeatsThePaperOnTheDefaultPlant) {
   const auto j = run_json({"--profile", "optimal", "--target-mm", "10"});
   ASSERT_TRUE(j);
-  expect_beats_paper(*j);
+  expect_full_model_bounds(*j);
 }
 
 TEST(OptimalProfile, BeatsThePaperOnTheIdealDefaultPlant) {
@@ -116,7 +130,14 @@ TEST(OptimalProfile, DownwardMoveOnTheDefaultPlant) {
   const auto j = run_json({"--from-mm", "10", "--target-mm", "2"});
   ASSERT_TRUE(j);
   EXPECT_LT((*j)["stages"][0]["duty_pct"].get<double>(), 0.0);  // toward the target first
-  expect_beats_paper(*j);
+  expect_full_model_bounds(*j);
+}
+
+TEST(OptimalProfile, SwitchingPwmOnTheDefaultPlantStaysUnderFivePercentOvershoot) {
+  const auto j = run_json({"--target-mm", "10", "--pwm-model", "switching", "--pwm-hz", "20000"});
+  ASSERT_TRUE(j);
+  EXPECT_EQ((*j)["pwm_model"], "switching");
+  expect_full_model_bounds(*j);
 }
 
 TEST(OptimalProfile, DownwardMoveOnTheIdealDefaultPlant) {

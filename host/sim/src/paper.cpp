@@ -112,6 +112,12 @@ class Runs {
     return get("optimal_full_switching", "optimal, full model (switching PWM 20 kHz)",
                paper_config(ProfileKind::optimal, 0, 0, 0, true));
   }
+  // The very stages the ideal-model optimum played, replayed unchanged on the full model.
+  const PaperRun& optimal_ideal_on_full() {
+    RunConfig c = paper_config(ProfileKind::stages, 0, 0, 0, true);
+    c.stages = optimal().result.profiles.at(0).stages;
+    return get("optimal_ideal_plan_on_full", "optimal (ideal-model plan), full model", c);
+  }
   std::vector<const PaperRun*> all() const {
     std::vector<const PaperRun*> list;
     for (const std::string& name : order_) list.push_back(&runs_.at(name));
@@ -292,12 +298,17 @@ int run_paper(const PaperOptions& options) {
 
   const PaperRun& full = runs.optimal_full();
   const host::StepMetrics& fm = full.metrics;
-  std::printf("Optimal on the full model (L %.3g mH, back-EMF %.3f V s/m, friction %.3g mN, switching PWM at %.0f kHz): "
-              "rise %s ms, settling %s ms, overshoot %s %%, reverse %s %%, steady-state error %s %%\n",
-              plant.inductance_h * 1e3, plant.back_emf_v_s_per_m, plant.friction_n * 1e3,
-              full.config.pwm_hz * 1e-3, cell(fm.rise_time_s * 1e3, "%.2f").c_str(),
-              cell(fm.settling_time_s * 1e3, "%.2f").c_str(), cell(fm.overshoot_pct, "%.2f").c_str(),
-              cell(fm.reverse_pct, "%.2f").c_str(), cell(fm.steady_state_error_pct, "%.2f").c_str());
+  const PaperRun& same = runs.optimal_ideal_on_full();
+  std::printf("Optimal on the full model (L %.3g mH, back-EMF %.3f V s/m, friction %.3g mN, switching PWM at %.0f kHz):\n",
+              plant.inductance_h * 1e3, plant.back_emf_v_s_per_m, plant.friction_n * 1e3, full.config.pwm_hz * 1e-3);
+  const auto full_line = [](const char* what, const host::StepMetrics& m) {
+    std::printf("  %-44s rise %s ms, settling %s ms, overshoot %s %%, reverse %s %%, steady-state error %s %%\n", what,
+                cell(m.rise_time_s * 1e3, "%.2f").c_str(), cell(m.settling_time_s * 1e3, "%.2f").c_str(),
+                cell(m.overshoot_pct, "%.2f").c_str(), cell(m.reverse_pct, "%.2f").c_str(),
+                cell(m.steady_state_error_pct, "%.2f").c_str());
+  };
+  full_line("the ideal-model plan, replayed unchanged:", same.metrics);
+  full_line("planned with back-EMF damping calibrated:", fm);
 
   // The figures' runs (those already run for the table are reused).
   nlohmann::json figures = nlohmann::json::array();
@@ -340,6 +351,7 @@ int run_paper(const PaperOptions& options) {
   }
   const nlohmann::json report{{"table1", table},
                               {"optimal_full_model", metrics_json(fm)},
+                              {"optimal_ideal_plan_on_full_model", metrics_json(same.metrics)},
                               {"figures", figures}};
   {
     std::ofstream out(options.out_dir / "figures.json");
