@@ -110,6 +110,7 @@ std::string describe(const Case& c) {
 TEST(Planner, RestToRestOverTheDocumentedRangeIsOptimalAndLandsOnTarget) {
   int cases = 0;
   double worst_ratio = 0;
+  double worst_excess_ticks = -1e9;  // (ours - 1.02 * reference) in ticks: must stay <= 1
   for (double w : {5.0, 12.0, 40.0, 150.0, 500.0}) {
     for (double zeta : {0.0, 0.05, 0.3, 0.7, 1.0, 1.25, 1.5}) {
       for (double limit : {0.35, 1.0}) {
@@ -142,6 +143,7 @@ TEST(Planner, RestToRestOverTheDocumentedRangeIsOptimalAndLandsOnTarget) {
           EXPECT_LE(metrics.steady_state_error_pct, 0.5);
           EXPECT_LE(std::fabs(run.end.v_mps) / w, 0.005 * std::fabs(xf - x0)) << "still moving";
           worst_ratio = std::fmax(worst_ratio, metrics.settling_time_s / ref_settle);
+          worst_excess_ticks = std::fmax(worst_excess_ticks, (metrics.settling_time_s - 1.02 * ref_settle) / kTick);
           ++cases;
         }
       }
@@ -149,7 +151,8 @@ TEST(Planner, RestToRestOverTheDocumentedRangeIsOptimalAndLandsOnTarget) {
   }
   RecordProperty("cases", cases);
   RecordProperty("worst_settling_ratio", std::to_string(worst_ratio));
-  std::printf("rest-to-rest: %d cases, worst settling / continuous optimum = %.4f\n", cases, worst_ratio);
+  std::printf("rest-to-rest: %d cases, worst settling / continuous optimum = %.4f, "
+              "worst (settling - 1.02 x optimum) = %.2f ticks\n", cases, worst_ratio, worst_excess_ticks);
 }
 
 // Retarget mid-move: the plan starts from the firmware's estimate of the moving state, still
