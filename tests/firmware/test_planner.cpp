@@ -22,16 +22,7 @@ using namespace ldm;
 constexpr double kTick = 100e-6;
 constexpr double kGain = 0.010 / 0.15;  // m per unit duty
 
-host::PlantParams plant_for(double w, double zeta) {
-  host::PlantParams p;
-  p.mass_kg = 0.01;
-  p.stiffness_n_per_m = p.mass_kg * w * w;
-  p.damping_ns_per_m = 2 * zeta * w * p.mass_kg;
-  p.resistance_ohm = 3.6;
-  p.supply_v = 12.0;
-  p.force_constant_n_per_a = kGain * p.resistance_ohm * p.stiffness_n_per_m / p.supply_v;
-  return p;
-}
+host::PlantParams plant_for(double w, double zeta) { return host::plant_from_dynamics(w, zeta, kGain); }
 
 Model model_for(double w, double zeta) {
   const auto m = make_model(ModelSpec{static_cast<std::uint32_t>(std::lround(w * 1e6)),

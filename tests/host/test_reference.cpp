@@ -18,14 +18,7 @@ constexpr double kGain = 0.010 / 0.15;  // m per unit duty, as the default plant
 constexpr double kDutyMax = 0.9;
 
 PlantParams plant_for(const ModelParams& m) {
-  PlantParams p;
-  p.mass_kg = 0.010;
-  p.stiffness_n_per_m = p.mass_kg * m.omega_rad_s * m.omega_rad_s;
-  p.damping_ns_per_m = 2.0 * m.zeta * m.omega_rad_s * p.mass_kg;
-  p.resistance_ohm = 3.6;
-  p.supply_v = 12.0;
-  p.force_constant_n_per_a =
-      m.gain_m_per_duty * p.resistance_ohm * p.stiffness_n_per_m / p.supply_v;
+  PlantParams p = plant_from_dynamics(m.omega_rad_s, m.zeta, m.gain_m_per_duty);
   p.stop_low_m = -10.0;  // the ideal plant ignores stops; keep them out of the way anyway
   p.stop_high_m = 10.0;
   return p;

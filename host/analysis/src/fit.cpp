@@ -39,14 +39,7 @@ constexpr double kDutyMin = 0.1501, kDutyMax = 1.0;
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
 PlantParams plant_for(double omega_rad_s, double zeta) {
-  PlantParams p;
-  p.mass_kg = kMassKg;
-  p.stiffness_n_per_m = kMassKg * omega_rad_s * omega_rad_s;
-  p.damping_ns_per_m = 2.0 * zeta * omega_rad_s * kMassKg;
-  p.resistance_ohm = kResistanceOhm;
-  p.supply_v = kSupplyV;
-  p.force_constant_n_per_a = kGainMPerDuty * kResistanceOhm * p.stiffness_n_per_m / kSupplyV;
-  return p;
+  return plant_from_dynamics(omega_rad_s, zeta, kGainMPerDuty, kMassKg, kResistanceOhm, kSupplyV);
 }
 
 // A row's input on the tick grid: +high for t1, -high for t2, +high for t3, then the hold;

@@ -22,14 +22,8 @@ constexpr double kGainMPerDuty = 0.010 / 0.15;
 }  // namespace
 
 PlantParams default_plant() {
-  PlantParams p;
-  p.mass_kg = kMassKg;
-  p.stiffness_n_per_m = kMassKg * kNaturalFrequencyRadS * kNaturalFrequencyRadS;
-  p.damping_ns_per_m = 2.0 * kDampingRatio * kNaturalFrequencyRadS * kMassKg;
-  p.resistance_ohm = kResistanceOhm;
-  p.supply_v = kSupplyV;
-  // gain = Kf V / (R k), solved for Kf.
-  p.force_constant_n_per_a = kGainMPerDuty * kResistanceOhm * p.stiffness_n_per_m / kSupplyV;
+  PlantParams p = plant_from_dynamics(kNaturalFrequencyRadS, kDampingRatio, kGainMPerDuty, kMassKg,
+                                      kResistanceOhm, kSupplyV);
   p.inductance_h = kInductanceH;
   // In SI units the back-EMF constant (V s/m) equals the force constant (N/A) of the same coil.
   p.back_emf_v_s_per_m = p.force_constant_n_per_a;

@@ -38,6 +38,19 @@ double PlantParams::gain_m_per_duty() const {
   return force_constant_n_per_a * supply_v / (resistance_ohm * stiffness_n_per_m);
 }
 
+PlantParams plant_from_dynamics(double omega_rad_s, double zeta, double gain_m_per_duty,
+                                double mass_kg, double resistance_ohm, double supply_v) {
+  PlantParams p;
+  p.mass_kg = mass_kg;
+  p.stiffness_n_per_m = mass_kg * omega_rad_s * omega_rad_s;
+  p.damping_ns_per_m = 2.0 * zeta * omega_rad_s * mass_kg;
+  p.resistance_ohm = resistance_ohm;
+  p.supply_v = supply_v;
+  // gain = Kf V / (R k), solved for Kf.
+  p.force_constant_n_per_a = gain_m_per_duty * resistance_ohm * p.stiffness_n_per_m / supply_v;
+  return p;
+}
+
 std::optional<std::string> PlantParams::validate() const {
   // Checked in the order of the struct's documentation: the parameters without which the
   // model has no meaning first, then those that may be zero, then the stroke.

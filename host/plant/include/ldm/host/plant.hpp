@@ -34,6 +34,13 @@ struct PlantParams {
 
 // The documented default plant: fitted to the paper's Table 1 (see host/analysis/fit.hpp).
 PlantParams default_plant();
+
+// A plant with the given second-order dynamics (natural frequency, damping ratio, rest position
+// per unit duty) on a coil of the given mass, resistance and supply, which the ideal model's
+// response does not depend on. Inductance, back-EMF and friction are 0.
+PlantParams plant_from_dynamics(double omega_rad_s, double zeta, double gain_m_per_duty,
+                                double mass_kg = 0.010, double resistance_ohm = 3.6,
+                                double supply_v = 12.0);
 // The paper's "highest possible" first-stage duty, fitted together with the default plant.
 double default_duty_max();
 
