@@ -26,6 +26,13 @@ concept HBridge = requires(B& b, const B& cb, std::uint32_t compare, Direction d
   { b.disable() } noexcept -> std::same_as<void>;  // must not fail: it is the fault path
 };
 
+// An independent watchdog: once started it resets the MCU unless fed in time. Never stops.
+template <class W>
+concept Watchdog = requires(W& w) {
+  { w.start() } noexcept -> std::same_as<void>;
+  { w.feed() } noexcept -> std::same_as<void>;
+};
+
 // A free-running count of scheduler ticks (wraps at 2^32).
 template <class T>
 concept TickSource = requires(const T& t) {
