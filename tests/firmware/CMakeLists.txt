@@ -5,7 +5,7 @@ ldm_add_test(test_firmware
   LIBS ldm_firmware ldm_hal_fake)
 
 ldm_add_test(test_planner
-  SOURCES test_planner.cpp
+  SOURCES test_planner.cpp test_app.cpp
   LIBS ldm_firmware ldm_hal_fake ldm_plant ldm_analysis)
 
 # Integer-only guarantee: -mgeneral-regs-only makes any use of float or double a compile error.
@@ -14,3 +14,8 @@ target_link_libraries(firmware_freestanding_check PRIVATE ldm_firmware)
 target_compile_options(firmware_freestanding_check PRIVATE
   -ffreestanding -fno-exceptions -fno-rtti $<$<STREQUAL:${CMAKE_SYSTEM_PROCESSOR},x86_64>:-mgeneral-regs-only>)
 add_dependencies(test_firmware firmware_freestanding_check)
+
+# The host half of the trace comparison: the fixed sequence through the fake bridge.
+add_executable(ldm-trace-host trace_host.cpp)
+target_include_directories(ldm-trace-host PRIVATE ${PROJECT_SOURCE_DIR}/tests/common)
+target_link_libraries(ldm-trace-host PRIVATE ldm_firmware ldm_hal_fake)

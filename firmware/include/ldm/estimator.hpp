@@ -11,13 +11,21 @@ class Estimator {
  public:
   constexpr explicit Estimator(const Model& model, State initial = {}) : model_{&model}, state_{initial} {}
   // One tick under the duty that was applied during it (0 while the bridge is off).
-  constexpr void advance(Duty applied) { state_ = model_->step(state_, model_->rest_nm(applied), 0); }
+  constexpr void advance(Duty applied) {
+    if (applied != duty_) {  // the rest position changes only with the stage
+      duty_ = applied;
+      rest_nm_ = model_->rest_nm(applied);
+    }
+    state_ = model_->step(state_, rest_nm_, 0);
+  }
   constexpr State state() const { return state_; }
   constexpr void reset(State s) { state_ = s; }
 
  private:
   const Model* model_;
   State state_;
+  Duty duty_{};
+  std::int32_t rest_nm_ = 0;
 };
 
 }  // namespace ldm

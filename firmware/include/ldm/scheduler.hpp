@@ -60,16 +60,17 @@ class Scheduler {
         active_ = staged_;
         staged_ = old;
         if (!start_profile()) return Duty{};
+        if (stage_ != last_stage_) --remaining_;
+        return applied_;
       }
     }
     if (state_.load(std::memory_order_relaxed) != SchedulerState::running) return Duty{};
-    const Profile& p = slots_[active_].profile;
-    while (stage_ + 1 < p.size() && remaining_ == 0) {
-      ++stage_;
-      remaining_ = p[stage_].length.count();
+    // Fast path: inside a stage nothing is written; outputs change only on entering one.
+    if (stage_ != last_stage_) {
+      if (remaining_ == 0 && !enter_next_stage()) return Duty{};
+      if (stage_ != last_stage_) --remaining_;
     }
-    if (stage_ + 1 < p.size()) --remaining_;
-    return output(p[stage_].duty.clamped(limit_));
+    return applied_;
   }
 
   // Enter the safe state: bridge off, latched with its reason until clear_fault(). Any context.
@@ -93,9 +94,23 @@ class Scheduler {
   // Stamp of the next tick on_tick() plays.
   TickStamp next_tick() const { return TickStamp{now_.load(std::memory_order_relaxed)}; }
   Duty limit() const { return limit_; }
-  Duty applied() const { return applied_; }
+  Duty applied() const { return state() == SchedulerState::running ? applied_ : Duty{}; }  // tick context
   std::uint32_t stale_profiles() const { return stale_; }
   std::size_t stage_index() const { return stage_; }
+  bool in_hold_stage() const { return stage_ == last_stage_; }  // tick context
+
+  // Where playback stands, for predicting the ticks ahead (tick context only): the active
+  // profile, its stage and the ticks left in it; nothing when the bridge is off.
+  struct Cursor {
+    bool running;
+    Profile profile;
+    std::size_t stage;
+    std::uint32_t remaining;
+  };
+  Cursor cursor() const {
+    if (state_.load(std::memory_order_relaxed) != SchedulerState::running) return Cursor{false, {}, 0, 0};
+    return Cursor{true, slots_[active_].profile, stage_, remaining_};
+  }
 
  private:
   static constexpr std::uint8_t kFresh = 0x80;
@@ -127,8 +142,6 @@ class Scheduler {
       fault(Fault::invalid_profile);
       return false;
     }
-    stage_ = 0;
-    remaining_ = p[0].length.count();
     if (state_.load() != SchedulerState::running) {
       if (bridge_.enable() != hal::Status::ok) {
         fault(Fault::bridge_io);
@@ -142,17 +155,31 @@ class Scheduler {
         return false;
       }
     }
-    return true;
+    last_stage_ = p.size() - 1;
+    stage_ = 0;
+    remaining_ = p[0].length.count();
+    if (remaining_ == 0 && stage_ != last_stage_) return enter_next_stage();
+    return output(p[0].duty.clamped(limit_));
   }
 
-  // Writes compare value and direction only when they change.
-  Duty output(Duty d) {
+  // Moves to the next stage of non-zero length (or the hold) and writes its outputs.
+  bool enter_next_stage() {
+    const Profile& p = slots_[active_].profile;
+    do {
+      ++stage_;
+      remaining_ = p[stage_].length.count();
+    } while (stage_ != last_stage_ && remaining_ == 0);
+    return output(p[stage_].duty.clamped(limit_));
+  }
+
+  // Writes compare value and direction only when they change; false (and faulted) on an error.
+  bool output(Duty d) {
     const bool reverse = d.q16() < 0;
     const std::uint32_t mag = static_cast<std::uint32_t>(reverse ? -d.q16() : d.q16());
     const std::uint32_t compare = static_cast<std::uint32_t>(
         (std::uint64_t{mag} * bridge_.period_counts() + (Duty::kOne / 2)) >> 16);
     if (!outputs_known_) {
-      // First tick after the bridge was enabled: write both outputs unconditionally.
+      // First stage after the bridge was enabled: write both outputs unconditionally.
       if (bridge_.set_compare(0) != hal::Status::ok) return io_fault();
       if (bridge_.set_direction(reverse ? hal::Direction::reverse : hal::Direction::forward) != hal::Status::ok)
         return io_fault();
@@ -173,12 +200,12 @@ class Scheduler {
       compare_ = compare;
     }
     applied_ = d;
-    return d;
+    return true;
   }
-  Duty io_fault() {
+  bool io_fault() {
     fault(Fault::bridge_io);
     applied_ = Duty{};
-    return Duty{};
+    return false;
   }
 
   Bridge& bridge_;
@@ -194,6 +221,7 @@ class Scheduler {
   std::atomic<std::uint32_t> epoch_{0};
   std::atomic<std::uint32_t> now_{0};
   std::size_t stage_ = 0;
+  std::size_t last_stage_ = 0;
   std::uint32_t remaining_ = 0;
   std::uint32_t compare_ = 0;
   bool reverse_ = false;
