@@ -234,25 +234,33 @@ constexpr Expected<OptimalPlan, PlanError> plan_optimal(const Model& m, State st
     // Free ticks: the reversal tick j and the last two ticks (one when j is the third-last).
     // The end state is affine in their duties: two equations, so with three free ticks the
     // solutions form a line, and we take the middle of the part inside the duty limits.
-      const std::int64_t lo = w2;  // frame deviation duty bounds of every free tick
+    const std::int64_t lo = w2;  // frame deviation duty bounds of every free tick
     const std::int64_t hi = w1;
     const int sh = 28 - gshift;
-    for (std::uint32_t end = n_lo; end <= n_hi; ++end) {
-      constexpr std::int32_t kCellOffsets[] = {0, -1, 1, -2, 2};
-      for (const std::int32_t dj : kCellOffsets) {
+    // The reversal tick sits in the searched tick or the one before (rarely after); the state
+    // after it (at the goal's duty) does not depend on the end, so it is computed once per cell.
+    constexpr std::int32_t kCellOffsets[] = {0, -1, 1};
+    State after_reversal[3]{};
+    for (int c = 0; c < 3; ++c) {
+      const std::int64_t jj = std::int64_t{n1} + kCellOffsets[c];
+      if (jj >= 0) after_reversal[c] = m.step(m.advance(f0, eq1, static_cast<std::uint32_t>(jj)), 0, 0);
+    }
+    const State mc = m.step(gamma, 0, 0);  // response to the second-last tick (when free)
+    // Tries one end tick: true, with `out` filled, when some cell admits trims within the limit.
+    const auto try_end = [&](std::uint32_t end) -> bool {
+      for (int c = 0; c < 3; ++c) {
+        const std::int32_t dj = kCellOffsets[c];
         const std::int64_t jj = std::int64_t{n1} + dj;
         if (jj < 0 || jj + 2 > end) continue;
         const std::uint32_t j = static_cast<std::uint32_t>(jj);
         const bool three = j + 3 <= end;
         const std::uint32_t mid_reverse = end - j - (three ? 3 : 2);  // full-reverse ticks
         // End state with the free ticks at the goal's duty, and the response to each.
-        State z = m.step(m.advance(f0, eq1, j), 0, 0);
-        z = m.advance(z, eq2, mid_reverse);
+        State z = m.advance(after_reversal[c], eq2, mid_reverse);
         if (three) z = m.step(z, 0, 0);
         const State e0 = m.step(z, 0, 0);
         const State ma = m.advance(gamma, 0, end - 1 - j);
-        const State& mb = gamma;                       // last tick
-        const State mc = m.advance(gamma, 0, 1);       // second-last tick (when free)
+        const State& mb = gamma;  // response to the last tick
         const std::int64_t det = std::int64_t{ma.x_nm} * mb.y_nm - std::int64_t{ma.y_nm} * mb.x_nm;
         // (wa, wb) = A^-1 (-e0) + t A^-1 (-mc), t the second-last tick's duty.
         std::int64_t wa0 = 0, wb0 = 0, da = 0, db = 0;
@@ -294,8 +302,38 @@ constexpr Expected<OptimalPlan, PlanError> plan_optimal(const Model& m, State st
         out.switch_q16 = (std::int64_t{j} << 16) + fx::div_round((wa - w2) << 16, w1 - w2);
         out.end_q16 = (std::int64_t{end} << 16) - fx::div_round((three ? w2 - wc : 0) << 16, w2) -
                        fx::div_round((w2 - wb) << 16, w2);
-        return out;
+        return true;
       }
+      return false;
+    };
+    // The end lies within two ticks of n_lo almost always: scan 8 ends. Beyond (a hold duty
+    // close to the limit, weak drive toward the goal), gallop to a feasible end and bisect back
+    // for the first one: bounded work, at most 8 + 2 * 16 ends.
+    const std::uint32_t scan_hi = n_hi < n_lo + 7 ? n_hi : n_lo + 7;
+    for (std::uint32_t end = n_lo; end <= scan_hi; ++end)
+      if (try_end(end)) return out;
+    std::uint32_t bad = scan_hi;
+    for (std::uint32_t step = 8; bad < n_hi; step *= 2) {
+      const std::uint32_t end = bad + step < n_hi ? bad + step : n_hi;
+      if (try_end(end)) {
+        OptimalPlan found = out;
+        std::uint32_t good = end;
+        while (good - bad > 1) {
+          const std::uint32_t mid = bad + (good - bad) / 2;
+          out = OptimalPlan{};
+          out.hold = found.hold;
+          out.goal_nm = found.goal_nm;
+          out.first_sign = found.first_sign;
+          if (try_end(mid)) {
+            found = out;
+            good = mid;
+          } else {
+            bad = mid;
+          }
+        }
+        return found;
+      }
+      bad = end;
     }
     return R::failure(PlanError::no_trim_solution);
   };
