@@ -20,6 +20,23 @@ if(LDM_SANITIZE)
   add_link_options(-fsanitize=address,undefined)
 endif()
 
+if(CMAKE_CROSSCOMPILING)
+  # Bare-metal images for one board (cmake --preset <board>): the core, the STM32 backends, the
+  # board and the QEMU tests. host/ and the GoogleTest suites need host libraries.
+  set(LDM_BOARD "" CACHE STRING "Board to build images for (a folder under boards/)")
+  if(NOT LDM_BOARD OR NOT EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/boards/${LDM_BOARD}/CMakeLists.txt)
+    message(FATAL_ERROR "LDM_BOARD='${LDM_BOARD}': use a board preset (cmake --preset bluepill-f103, "
+                        "netduino2 or netduinoplus2)")
+  endif()
+  include(cmake/firmware_image.cmake)
+  add_subdirectory(firmware)
+  add_subdirectory(hal)
+  add_subdirectory(boards)
+  enable_testing()
+  add_subdirectory(tests/qemu)
+  return()
+endif()
+
 add_subdirectory(firmware)
 add_subdirectory(hal)
 add_subdirectory(host)

@@ -5,3 +5,13 @@ target_include_directories(ldm_hal INTERFACE ${CMAKE_CURRENT_SOURCE_DIR}/include
 add_library(ldm_hal_fake INTERFACE)
 target_include_directories(ldm_hal_fake INTERFACE ${CMAKE_CURRENT_SOURCE_DIR}/fake/include)
 target_link_libraries(ldm_hal_fake INTERFACE ldm_hal)
+
+if(CMAKE_CROSSCOMPILING)
+  # STM32 register-level backends (F1, F2, F4) and Cortex-M helpers: bare-metal builds only.
+  add_library(ldm_hal_stm32 INTERFACE)
+  target_include_directories(ldm_hal_stm32 INTERFACE ${CMAKE_CURRENT_SOURCE_DIR}/stm32/include)
+  target_link_libraries(ldm_hal_stm32 INTERFACE ldm_hal ldm_firmware)
+
+  add_library(ldm_hal_cortexm INTERFACE)
+  target_include_directories(ldm_hal_cortexm INTERFACE ${CMAKE_CURRENT_SOURCE_DIR}/cortexm/include)
+endif()

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# Builds everything and runs every test: the sanitizer build (ASan + UBSan) under ctest, and a
-# release build of the tools and benchmarks so they cannot rot.
+# Builds everything and runs every test: the sanitizer build (ASan + UBSan) under ctest, a
+# release build of the tools and benchmarks so they cannot rot, then the firmware images: the
+# QEMU boards (netduino2, netduinoplus2) built and tested under ctest, the bluepill image built.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup-debian.sh
@@ -10,3 +11,10 @@ cmake --build --preset default -j "$jobs"
 cmake --preset asan >/dev/null
 cmake --build --preset asan -j "$jobs"
 ctest --preset asan -j "$jobs"
+for board in netduino2 netduinoplus2; do
+  cmake --preset "$board" >/dev/null
+  cmake --build --preset "$board" -j "$jobs"
+  ctest --preset "$board" -j "$jobs"
+done
+cmake --preset bluepill-f103 >/dev/null
+cmake --build --preset bluepill-f103 -j "$jobs"

@@ -1,0 +1,9 @@
+# Blue Pill (STM32F103C8, Cortex-M3): board library, and the idle image with the budgets the
+# application must meet (flash <= 16 KiB, static RAM <= 4 KiB).
+ldm_add_board(bluepill-f103
+  CPU_FLAGS -mcpu=cortex-m3 -mthumb -mfloat-abi=soft
+  SOURCES board.cpp clock.cpp startup.cpp
+  LINKER_SCRIPT linker.ld)
+
+ldm_add_image(ldm-bluepill-f103-idle BOARD bluepill-f103 SOURCES idle_main.cpp
+  MAX_FLASH 16384 MAX_RAM 4096)

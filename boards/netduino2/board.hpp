@@ -1,0 +1,66 @@
+// Netduino 2 (STM32F205RF, Cortex-M3, 120 MHz from a 25 MHz crystal), which QEMU runs as
+// -M netduino2: clocks, pin map and the board API. PWM + DIR bridge on TIM3 (see README.md).
+#pragma once
+
+#include <cstdint>
+
+#include "ldm/hal/bridge.hpp"
+#include "ldm/hal/stm32/cycle_counter.hpp"
+#include "ldm/hal/stm32/gpio_f2f4.hpp"
+#include "ldm/hal/stm32/iwdg.hpp"
+#include "ldm/hal/stm32/pwm_dir_bridge.hpp"
+#include "ldm/hal/stm32/systick_tick.hpp"
+
+namespace ldm::board {
+
+inline constexpr const char* kName = "netduino2";
+inline constexpr std::uint32_t kHseHz = 25'000'000;
+// What init_clocks() configures, and the SYSCLK QEMU models for this machine.
+inline constexpr std::uint32_t kCoreHz = 120'000'000;
+inline constexpr std::uint32_t kPwmHz = 20'000;
+inline constexpr std::uint32_t kTickHz = 10'000;
+
+// TIM3 sits on APB1 (30 MHz = HCLK / 4); with APB1 divided, timers run at twice that.
+inline constexpr std::uint32_t kPwmTimerHz = 60'000'000;
+inline constexpr std::uint32_t kPwmPeriodCounts = kPwmTimerHz / kPwmHz;  // 3000
+static_assert(kPwmTimerHz % kPwmHz == 0 && kPwmPeriodCounts <= hal::stm32::kMaxPwmPeriodCounts);
+
+struct ClockReport {
+  bool hse_ready;            // false: no crystal (always under QEMU); the core stays on HSI, 16 MHz
+  bool pll_ready;            // false: PLL never locked; the core stays on HSI
+  std::uint32_t wait_loops;  // polls spent waiting on ready flags
+};
+// HSE 25 MHz / 25 * 240 / 2 = 120 MHz, APB1 30, APB2 60 MHz, flash 3 wait states. Bounded waits.
+ClockReport init_clocks() noexcept;
+
+// Pin map: TIM3_CH1 on PC6 (AF2, PWM), PB12 direction (high = reverse), PB13 driver enable.
+using PwmPin = hal::stm32::f2f4::Pin<hal::stm32::f2f4::GPIOC_BASE, 6>;
+using DirPin = hal::stm32::f2f4::Pin<hal::stm32::f2f4::GPIOB_BASE, 12>;
+using EnPin = hal::stm32::f2f4::Pin<hal::stm32::f2f4::GPIOB_BASE, 13>;
+// QEMU models TIM2-5 only, so the bridge uses TIM3 (TIM2 is the cycle counter).
+using PwmTimer = hal::stm32::PwmTimer<hal::stm32::tim::TIM3_BASE, hal::stm32::TimerKind::general>;
+inline constexpr unsigned kPwmChannel = 1;
+
+using Bridge = hal::stm32::PwmDirBridge<PwmTimer, kPwmChannel, DirPin, EnPin>;
+static_assert(hal::HBridge<Bridge>);
+
+// LSI nominally 32 kHz (RM0033: 17..47 kHz), so the 100 ms timeout is 68..188 ms.
+using Watchdog = hal::stm32::Iwdg<32'000, 100>;
+static_assert(hal::Watchdog<Watchdog>);
+
+using TickSource = hal::stm32::SysTickSource;
+// TIM2, free-running: one count per instruction under QEMU -icount shift=0 (timer clocks on
+// hardware, 60 MHz).
+using CycleCounter = hal::stm32::CycleCounter<hal::stm32::tim::TIM2_BASE>;
+
+// Pins and TIM3 configured, bridge off (safe) when this returns. First call configures.
+Bridge& bridge() noexcept;
+Watchdog& watchdog() noexcept;
+// Calls `handler` at kTickHz from the SysTick interrupt (assumes the core runs at kCoreHz).
+void start_tick(void (*handler)() noexcept) noexcept;
+// Enables TIM2's clock and starts it counting from 0.
+void start_cycle_counter() noexcept;
+// Drives EN low and the PWM compare to 0 through the registers; for fault handlers.
+void force_bridge_off() noexcept;
+
+}  // namespace ldm::board

@@ -1,0 +1,68 @@
+// Netduino Plus 2 (STM32F405RG, Cortex-M4F, 168 MHz from a 25 MHz crystal), which QEMU runs as
+// -M netduinoplus2: clocks, pin map and the board API. IN1/IN2 bridge on TIM3 (see README.md).
+#pragma once
+
+#include <cstdint>
+
+#include "ldm/hal/bridge.hpp"
+#include "ldm/hal/stm32/cycle_counter.hpp"
+#include "ldm/hal/stm32/gpio_f2f4.hpp"
+#include "ldm/hal/stm32/in1in2_bridge.hpp"
+#include "ldm/hal/stm32/iwdg.hpp"
+#include "ldm/hal/stm32/systick_tick.hpp"
+
+namespace ldm::board {
+
+inline constexpr const char* kName = "netduinoplus2";
+inline constexpr std::uint32_t kHseHz = 25'000'000;
+// What init_clocks() configures, and the SYSCLK QEMU models for this machine.
+inline constexpr std::uint32_t kCoreHz = 168'000'000;
+inline constexpr std::uint32_t kPwmHz = 20'000;
+inline constexpr std::uint32_t kTickHz = 10'000;
+
+// TIM3 sits on APB1 (42 MHz = HCLK / 4); with APB1 divided, timers run at twice that.
+inline constexpr std::uint32_t kPwmTimerHz = 84'000'000;
+inline constexpr std::uint32_t kPwmPeriodCounts = kPwmTimerHz / kPwmHz;  // 4200
+static_assert(kPwmTimerHz % kPwmHz == 0 && kPwmPeriodCounts <= hal::stm32::kMaxPwmPeriodCounts);
+
+struct ClockReport {
+  bool hse_ready;            // false: no crystal (always under QEMU); the core stays on HSI, 16 MHz
+  bool pll_ready;            // false: PLL never locked; the core stays on HSI
+  std::uint32_t wait_loops;  // polls spent waiting on ready flags
+};
+// HSE 25 MHz / 25 * 336 / 2 = 168 MHz, APB1 42, APB2 84 MHz, flash 5 wait states. Bounded waits.
+ClockReport init_clocks() noexcept;
+
+// Pin map: TIM3_CH1 on PC6 (AF2) to IN1, TIM3_CH2 on PC7 (AF2) to IN2, PB13 driver enable.
+using In1Pin = hal::stm32::f2f4::Pin<hal::stm32::f2f4::GPIOC_BASE, 6>;
+using In2Pin = hal::stm32::f2f4::Pin<hal::stm32::f2f4::GPIOC_BASE, 7>;
+using EnPin = hal::stm32::f2f4::Pin<hal::stm32::f2f4::GPIOB_BASE, 13>;
+// QEMU models TIM2-5 only, so the bridge uses TIM3 (TIM2 is the cycle counter).
+using PwmTimer = hal::stm32::PwmTimer<hal::stm32::tim::TIM3_BASE, hal::stm32::TimerKind::general>;
+inline constexpr unsigned kIn1Channel = 1;
+inline constexpr unsigned kIn2Channel = 2;
+
+// Slow decay (brake in the off time): mean coil voltage = duty x supply, as the model assumes.
+using Bridge = hal::stm32::In1In2Bridge<PwmTimer, kIn1Channel, kIn2Channel, EnPin, hal::stm32::Decay::slow>;
+static_assert(hal::HBridge<Bridge>);
+
+// LSI nominally 32 kHz (RM0090 / DS8626: 17..47 kHz), so the 100 ms timeout is 68..188 ms.
+using Watchdog = hal::stm32::Iwdg<32'000, 100>;
+static_assert(hal::Watchdog<Watchdog>);
+
+using TickSource = hal::stm32::SysTickSource;
+// TIM2, free-running: one count per instruction under QEMU -icount shift=0 (timer clocks on
+// hardware, 84 MHz).
+using CycleCounter = hal::stm32::CycleCounter<hal::stm32::tim::TIM2_BASE>;
+
+// Pins and TIM3 configured, bridge off (safe) when this returns. First call configures.
+Bridge& bridge() noexcept;
+Watchdog& watchdog() noexcept;
+// Calls `handler` at kTickHz from the SysTick interrupt (assumes the core runs at kCoreHz).
+void start_tick(void (*handler)() noexcept) noexcept;
+// Enables TIM2's clock and starts it counting from 0.
+void start_cycle_counter() noexcept;
+// Drives EN and both inputs low through the registers; for fault handlers.
+void force_bridge_off() noexcept;
+
+}  // namespace ldm::board
