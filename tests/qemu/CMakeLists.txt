@@ -11,3 +11,23 @@ foreach(test_name registers cycle_counter)
   add_test(NAME ${LDM_BOARD}.${test_name} COMMAND test_${test_name})
   set_tests_properties(${LDM_BOARD}.${test_name} PROPERTIES TIMEOUT 30 LABELS qemu)
 endforeach()
+
+# The trace: the fixed sequence through the firmware application on the STM32 backend, printed
+# by the image and compared line for line with the host build's ldm-trace-host (fake bridge),
+# which the default preset builds (scripts/test.sh builds it first).
+ldm_add_image(ldm-trace BOARD ${LDM_BOARD} SOURCES trace_image.cpp)
+target_include_directories(ldm-trace PRIVATE ${PROJECT_SOURCE_DIR}/tests/common)
+set(LDM_HOST_TRACE "${PROJECT_SOURCE_DIR}/build/bin/ldm-trace-host" CACHE FILEPATH
+    "ldm-trace-host from the host build (cmake --preset default && cmake --build --preset default)")
+add_test(NAME ${LDM_BOARD}.trace_matches_host
+         COMMAND ${CMAKE_COMMAND} -DHOST=${LDM_HOST_TRACE} -DRUNNER=${LDM_QEMU_RUNNER}
+                 -DMACHINE=${qemu_machine} -DIMAGE=$<TARGET_FILE:ldm-trace>
+                 -P ${CMAKE_CURRENT_SOURCE_DIR}/compare_traces.cmake)
+set_tests_properties(${LDM_BOARD}.trace_matches_host PROPERTIES TIMEOUT 60 LABELS qemu)
+
+# Instruction budgets on the Cortex-M3 (netduino2, the bluepill's core).
+if(LDM_BOARD STREQUAL "netduino2")
+  ldm_add_image(test_budgets BOARD ${LDM_BOARD} SOURCES test_budgets.cpp)
+  add_test(NAME ${LDM_BOARD}.budgets COMMAND test_budgets)
+  set_tests_properties(${LDM_BOARD}.budgets PROPERTIES TIMEOUT 60 LABELS qemu)
+endif()

@@ -46,14 +46,9 @@ constexpr std::uint32_t isqrt(std::uint64_t v) {
   return static_cast<std::uint32_t>(root);
 }
 
-// Number of significant bits of |v| (0 for 0).
+// Number of significant bits of v (0 for 0): one count-leading-zeros on the target.
 constexpr unsigned bit_length(std::uint64_t v) {
-  unsigned n = 0;
-  while (v != 0) {
-    v >>= 1;
-    ++n;
-  }
-  return n;
+  return v == 0 ? 0u : 64u - static_cast<unsigned>(__builtin_clzll(v));
 }
 
 // Signed division rounded to nearest; d != 0.
@@ -64,5 +59,40 @@ constexpr std::int64_t div_round(std::int64_t n, std::int64_t d) {
   const std::int64_t q = (an + ad / 2) / ad;
   return neg ? -q : q;
 }
+
+}  // namespace ldm::fx
+
+namespace ldm::fx {
+
+// Division of several numerators by one divisor through a single reciprocal: one 64-bit
+// division, then a 32 x 32 -> 64-bit multiply per quotient. Relative error below 2^-30.
+class Reciprocal {
+ public:
+  // d != 0.
+  constexpr explicit Reciprocal(std::int64_t d) : neg_{d < 0} {
+    const std::uint64_t a = static_cast<std::uint64_t>(d < 0 ? -d : d);
+    // Normalise |d| into [2^30, 2^31): |d| ~= dn * 2^exp_.
+    const int bits = static_cast<int>(bit_length(a));
+    exp_ = bits - 31;
+    const std::uint64_t dn = exp_ >= 0 ? a >> exp_ : a << -exp_;
+    inv_ = static_cast<std::uint32_t>(((std::uint64_t{1} << 62) - 1) / dn);  // < 2^32
+  }
+  // n * 2^sh / d, truncated; |n| < 2^63, the quotient must fit in 62 bits.
+  constexpr std::int64_t div(std::int64_t n, int sh) const {
+    const bool neg = (n < 0) != neg_;
+    const std::uint64_t a = static_cast<std::uint64_t>(n < 0 ? -n : n);
+    const int t = static_cast<int>(bit_length(a)) - 32;  // keep 32 significant bits of n
+    const std::uint32_t an = static_cast<std::uint32_t>(t > 0 ? a >> t : a);
+    const std::uint64_t p = std::uint64_t{an} * inv_;
+    const int right = 62 + exp_ - sh - (t > 0 ? t : 0);
+    const std::uint64_t q = right >= 0 ? (right >= 64 ? 0 : p >> right) : p << -right;
+    return neg ? -static_cast<std::int64_t>(q) : static_cast<std::int64_t>(q);
+  }
+
+ private:
+  std::uint32_t inv_ = 0;
+  int exp_ = 0;
+  bool neg_ = false;
+};
 
 }  // namespace ldm::fx

@@ -77,17 +77,18 @@ class Model {
   const Mat2& power(unsigned k) const { return powers_[k]; }  // Phi^(2^k)
   // State reached from s after one step of 2^k ticks under a constant duty whose rest position
   // is eq_nm: s' = Phi^(2^k) (s - eq) + eq.
-  constexpr State step(State s, std::int32_t eq_nm, unsigned k) const {
+  [[gnu::always_inline]] constexpr State step(State s, std::int32_t eq_nm, unsigned k) const {
     // Products round half up (add 2^29, shift): branch-free, which the tick ISR wants. Over the
     // documented ranges (|x|, |eq|, |y| < 2^30, |entries| < 2) nothing overflows 64 bits and
     // the results fit int32.
     constexpr std::int64_t half = std::int64_t{1} << (kFrac - 1);
     const Mat2& m = powers_[k];
-    const std::int64_t dx = std::int64_t{s.x_nm} - eq_nm;
-    const std::int64_t dy = s.y_nm;
-    const std::int64_t nx = ((m.a11 * dx + m.a12 * dy + half) >> kFrac) + eq_nm;
-    const std::int64_t ny = (m.a21 * dx + m.a22 * dy + half) >> kFrac;
-    return State{static_cast<std::int32_t>(nx), static_cast<std::int32_t>(ny)};
+    // 32 x 32 -> 64-bit products (one smull/smlal each on a Cortex-M3).
+    const std::int32_t dx = s.x_nm - eq_nm;
+    const std::int32_t dy = s.y_nm;
+    const std::int32_t nx = static_cast<std::int32_t>((std::int64_t{m.a11} * dx + std::int64_t{m.a12} * dy + half) >> kFrac) + eq_nm;
+    const std::int32_t ny = static_cast<std::int32_t>((std::int64_t{m.a21} * dx + std::int64_t{m.a22} * dy + half) >> kFrac);
+    return State{nx, ny};
   }
   // State after n <= kMaxArcTicks ticks under the duty whose rest position is eq_nm;
   // popcount(n) matrix-vector products.

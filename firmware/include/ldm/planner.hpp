@@ -60,12 +60,19 @@ struct Reach {
 };
 
 template <class Pred>
-constexpr Reach last_true(const Model& m, State s, std::int32_t eq_nm, Pred pred) {
-  State cand = m.step(s, eq_nm, 0);
-  if (!pred(cand)) return Reach{0, s, false};
+constexpr Reach last_true(const Model& m, State s, std::int32_t eq_nm, Pred pred, unsigned first_k = 0) {
+  // A caller that knows the answer is at least 2^first_k starts there (one step, not
+  // first_k + 1); if the guess overshoots, the search starts from the first tick.
+  unsigned k = first_k;
+  State cand = m.step(s, eq_nm, k);
+  if (!pred(cand)) {
+    if (k == 0) return Reach{0, s, false};
+    k = 0;
+    cand = m.step(s, eq_nm, 0);
+    if (!pred(cand)) return Reach{0, s, false};
+  }
   s = cand;
-  std::uint32_t n = 1;
-  unsigned k = 0;
+  std::uint32_t n = std::uint32_t{1} << k;
   for (;;) {
     if (k >= Model::kPowers) return Reach{n, s, true};
     cand = m.step(s, eq_nm, k);  // offset 2^(k+1)
@@ -86,9 +93,18 @@ constexpr Reach last_true(const Model& m, State s, std::int32_t eq_nm, Pred pred
 
 // Position where a forward-moving state (y > 0) first stops under the duty resting at eq_nm
 // (the tick before its velocity reaches zero); x itself when it is not moving forward.
-constexpr std::int32_t stop_x(const Model& m, State s, std::int32_t eq_nm) {
+// `hint` carries 2^hint <= half the previous answer between calls on nearby states: a start
+// that is safe, since the velocity's first zero comes within half a damped period and stays
+// negative for the next half period, so a positive velocity at 2^hint means the zero is later.
+constexpr std::int32_t stop_x(const Model& m, State s, std::int32_t eq_nm, unsigned& hint) {
   if (s.y_nm <= 0) return s.x_nm;
-  return last_true(m, s, eq_nm, [](State c) { return c.y_nm > 0; }).state.x_nm;
+  const Reach r = last_true(m, s, eq_nm, [](State c) { return c.y_nm > 0; }, hint);
+  hint = r.ticks >= 4 ? fx::bit_length(r.ticks) - 2 : 0;
+  return r.state.x_nm;
+}
+constexpr std::int32_t stop_x(const Model& m, State s, std::int32_t eq_nm) {
+  unsigned hint = 0;
+  return stop_x(m, s, eq_nm, hint);
 }
 
 constexpr State negate(State s) { return State{-s.x_nm, -s.y_nm}; }
@@ -102,21 +118,13 @@ struct Trim {
   std::int64_t wb_q16;
 };
 
-constexpr bool solve_cramer(std::int64_t num, std::int64_t det, int sh, std::int64_t& out_q16) {
+constexpr bool solve_cramer(std::int64_t num, const fx::Reciprocal& inv_det, unsigned det_bits, int sh,
+                            std::int64_t& out_q16) {
   // out = num / det * 2^sh, known to need |out| < 2^18 to be of use.
-  const unsigned bd = fx::bit_length(static_cast<std::uint64_t>(fx::abs64(det)));
   const unsigned bn = fx::bit_length(static_cast<std::uint64_t>(fx::abs64(num)));
-  if (bd < 16) return false;
-  if (static_cast<int>(bn) + sh > static_cast<int>(bd) + 18) return false;
-  const unsigned r = bd > 40 ? bd - 40 : 0;
-  const std::int64_t d = fx::shift_round(det, r);
-  std::int64_t n = fx::shift_round(num, r);
-  if (sh >= 0) {
-    n *= std::int64_t{1} << sh;
-  } else {
-    n = fx::shift_round(n, static_cast<unsigned>(-sh));
-  }
-  out_q16 = fx::div_round(n, d);
+  if (det_bits < 16) return false;
+  if (static_cast<int>(bn) + sh > static_cast<int>(det_bits) + 18) return false;
+  out_q16 = inv_det.div(num, sh);
   return true;
 }
 
@@ -124,8 +132,9 @@ constexpr bool solve_cramer(std::int64_t num, std::int64_t det, int sh, std::int
 constexpr bool clip_line(std::int64_t base, std::int64_t slope_q16, std::int64_t lo, std::int64_t hi,
                          std::int64_t& t_lo, std::int64_t& t_hi) {
   if (slope_q16 == 0) return base >= lo && base <= hi;
-  std::int64_t a = ((lo - base) * 65536) / slope_q16;
-  std::int64_t b = ((hi - base) * 65536) / slope_q16;
+  const fx::Reciprocal inv{slope_q16};
+  std::int64_t a = inv.div(lo - base, 16);
+  std::int64_t b = inv.div(hi - base, 16);
   if (a > b) {
     const std::int64_t tmp = a;
     a = b;
@@ -194,8 +203,9 @@ constexpr Expected<OptimalPlan, PlanError> plan_optimal(const Model& m, State st
       n_a = turn.ticks + 1;
     }
     // Switch search: keep driving while braking from here would still stop short of the goal.
-    const auto keep_driving = [&m, eq2](State c) {
-      return c.y_nm >= 0 && detail::stop_x(m, c, eq2) < 0;
+    unsigned brake_hint = 0;
+    const auto keep_driving = [&m, eq2, &brake_hint](State c) {
+      return c.y_nm >= 0 && detail::stop_x(m, c, eq2, brake_hint) < 0;
     };
     std::uint32_t n1 = n_a;
     State p = s_a;
@@ -247,64 +257,98 @@ constexpr Expected<OptimalPlan, PlanError> plan_optimal(const Model& m, State st
     }
     const State mc = m.step(gamma, 0, 0);  // response to the second-last tick (when free)
     // Tries one end tick: true, with `out` filled, when some cell admits trims within the limit.
-    const auto try_end = [&](std::uint32_t end) -> bool {
-      for (int c = 0; c < 3; ++c) {
-        const std::int32_t dj = kCellOffsets[c];
-        const std::int64_t jj = std::int64_t{n1} + dj;
-        if (jj < 0 || jj + 2 > end) continue;
-        const std::uint32_t j = static_cast<std::uint32_t>(jj);
-        const bool three = j + 3 <= end;
-        const std::uint32_t mid_reverse = end - j - (three ? 3 : 2);  // full-reverse ticks
-        // End state with the free ticks at the goal's duty, and the response to each.
-        State z = m.advance(after_reversal[c], eq2, mid_reverse);
-        if (three) z = m.step(z, 0, 0);
-        const State e0 = m.step(z, 0, 0);
-        const State ma = m.advance(gamma, 0, end - 1 - j);
-        const State& mb = gamma;  // response to the last tick
-        const std::int64_t det = std::int64_t{ma.x_nm} * mb.y_nm - std::int64_t{ma.y_nm} * mb.x_nm;
-        // (wa, wb) = A^-1 (-e0) + t A^-1 (-mc), t the second-last tick's duty.
-        std::int64_t wa0 = 0, wb0 = 0, da = 0, db = 0;
-        if (!detail::solve_cramer(-(std::int64_t{e0.x_nm} * mb.y_nm - std::int64_t{e0.y_nm} * mb.x_nm), det, sh, wa0) ||
-            !detail::solve_cramer(-(std::int64_t{ma.x_nm} * e0.y_nm - std::int64_t{ma.y_nm} * e0.x_nm), det, sh, wb0))
-          continue;
-        std::int64_t t_lo = 0, t_hi = 0;
-        if (three) {
-          // Ratios, Q16, of the response to the second-last tick in the (a, b) basis.
-          if (!detail::solve_cramer(-(std::int64_t{mc.x_nm} * mb.y_nm - std::int64_t{mc.y_nm} * mb.x_nm), det, 16, da) ||
-              !detail::solve_cramer(-(std::int64_t{ma.x_nm} * mc.y_nm - std::int64_t{ma.y_nm} * mc.x_nm), det, 16, db))
-            continue;
-          t_lo = lo;
-          t_hi = hi;
-          if (!detail::clip_line(wa0, da, lo, hi, t_lo, t_hi) || !detail::clip_line(wb0, db, lo, hi, t_lo, t_hi))
-            continue;
-        } else if (wa0 < lo || wa0 > hi || wb0 < lo || wb0 > hi) {
-          continue;
-        }
-          const std::int64_t wc = (t_lo + t_hi) / 2;
-        const std::int64_t wa = wa0 + fx::shift_round(wc * da, 16);
-        const std::int64_t wb = wb0 + fx::shift_round(wc * db, 16);
-        if (wa < lo || wa > hi || wb < lo || wb > hi) continue;  // rounding at an interval edge
-
-        const Duty drive = frame_sign > 0 ? limit : -limit;
-        const auto real = [&](std::int64_t w) { return Duty::from_q16(static_cast<std::int32_t>(hold_q16 + frame_sign * w)); };
-        if (j > 0) out.profile.push(drive, Ticks{j});
-        out.profile.push(real(wa), Ticks{1});
-        if (mid_reverse > 0) out.profile.push(-drive, Ticks{mid_reverse});
-        if (three) out.profile.push(real(wc), Ticks{1});
-        out.profile.push(real(wb), Ticks{1});
-        out.profile.push(out.hold, Ticks{0});
-        out.switch_tick = j;
-        out.end_tick = end;
-        out.trim1 = real(wa);
-        out.trim2 = real(wb);
-        // Effective instants: the time spent at arc 1 in the reversal tick moves the reversal;
-        // the time spent at the goal's duty in the trailing free ticks moves the end.
-        out.switch_q16 = (std::int64_t{j} << 16) + fx::div_round((wa - w2) << 16, w1 - w2);
-        out.end_q16 = (std::int64_t{end} << 16) - fx::div_round((three ? w2 - wc : 0) << 16, w2) -
-                       fx::div_round((w2 - wb) << 16, w2);
-        return true;
+    // Tries the reversal in cell c (tick n1 + kCellOffsets[c]) for one end tick. Returns 0 with
+    // `out` filled when the trims fit the limit; else which way the reversal trim misses
+    // (+1: it needs more drive than the limit, so the reversal belongs a tick later; -1: a tick
+    // earlier), or 2 when that is not the problem (or the cell does not exist).
+    const auto try_cell = [&](std::uint32_t end, int c) -> int {
+      const std::int64_t jj = std::int64_t{n1} + kCellOffsets[c];
+      if (jj < 0 || jj + 2 > end) return 2;
+      const std::uint32_t j = static_cast<std::uint32_t>(jj);
+      const bool three = j + 3 <= end;
+      const std::uint32_t mid_reverse = end - j - (three ? 3 : 2);  // full-reverse ticks
+      // End state with the free ticks at the goal's duty, and the response to each.
+      State z = m.advance(after_reversal[c], eq2, mid_reverse);
+      if (three) z = m.step(z, 0, 0);
+      const State e0 = m.step(z, 0, 0);
+      const State ma = m.advance(gamma, 0, end - 1 - j);
+      const State& mb = gamma;  // response to the last tick
+      // Necessary condition, no division: the free ticks can move each coordinate of the end
+      // state by at most the sum of their responses times the largest trim; a shorter end fails it.
+      {
+        const std::int64_t w_max = -lo > hi ? -lo : hi;  // Q16
+        const auto reach = [&](std::int32_t a, std::int32_t b, std::int32_t c3) {
+          const std::int64_t sum = fx::abs64(a) + fx::abs64(b) + (three ? fx::abs64(c3) : 0);
+          return (sum * w_max) >> 16;  // nm * 2^(12 - gshift)
+        };
+        const int up = 12 - gshift;
+        const auto scaled = [up](std::int32_t v) {
+          return up >= 0 ? fx::abs64(v) << up : fx::abs64(v) >> -up;
+        };
+        if (scaled(e0.x_nm) > reach(ma.x_nm, mb.x_nm, mc.x_nm) || scaled(e0.y_nm) > reach(ma.y_nm, mb.y_nm, mc.y_nm))
+          return 2;
       }
-      return false;
+      const std::int64_t det = std::int64_t{ma.x_nm} * mb.y_nm - std::int64_t{ma.y_nm} * mb.x_nm;
+      if (det == 0) return 2;
+      const fx::Reciprocal inv_det{det};
+      const unsigned det_bits = fx::bit_length(static_cast<std::uint64_t>(fx::abs64(det)));
+      // (wa, wb) = A^-1 (-e0) + t A^-1 (-mc), t the second-last tick's duty.
+      std::int64_t wa0 = 0, wb0 = 0, da = 0, db = 0;
+      if (!detail::solve_cramer(-(std::int64_t{e0.x_nm} * mb.y_nm - std::int64_t{e0.y_nm} * mb.x_nm), inv_det, det_bits, sh, wa0))
+        return 2;
+      if (!three) {
+        if (wa0 > hi) return 1;
+        if (wa0 < lo) return -1;
+      }
+      if (!detail::solve_cramer(-(std::int64_t{ma.x_nm} * e0.y_nm - std::int64_t{ma.y_nm} * e0.x_nm), inv_det, det_bits, sh, wb0))
+        return 2;
+      std::int64_t t_lo = 0, t_hi = 0;
+      if (three) {
+        // Ratios, Q16, of the response to the second-last tick in the (a, b) basis.
+        if (!detail::solve_cramer(-(std::int64_t{mc.x_nm} * mb.y_nm - std::int64_t{mc.y_nm} * mb.x_nm), inv_det, det_bits, 16, da))
+          return 2;
+        t_lo = lo;
+        t_hi = hi;
+        if (!detail::clip_line(wa0, da, lo, hi, t_lo, t_hi)) {
+          // No second-last duty brings the reversal trim within the limit: which side?
+          return wa0 + fx::shift_round(((lo + hi) / 2) * da, 16) > hi ? 1 : -1;
+        }
+        if (!detail::solve_cramer(-(std::int64_t{ma.x_nm} * mc.y_nm - std::int64_t{ma.y_nm} * mc.x_nm), inv_det, det_bits, 16, db) ||
+            !detail::clip_line(wb0, db, lo, hi, t_lo, t_hi))
+          return 2;
+      } else if (wb0 < lo || wb0 > hi) {
+        return 2;
+      }
+      const std::int64_t wc = (t_lo + t_hi) / 2;
+      const std::int64_t wa = wa0 + fx::shift_round(wc * da, 16);
+      const std::int64_t wb = wb0 + fx::shift_round(wc * db, 16);
+      if (wa < lo || wa > hi || wb < lo || wb > hi) return 2;  // rounding at an interval edge
+
+      const Duty drive = frame_sign > 0 ? limit : -limit;
+      const auto real = [&](std::int64_t w) { return Duty::from_q16(static_cast<std::int32_t>(hold_q16 + frame_sign * w)); };
+      if (j > 0) out.profile.push(drive, Ticks{j});
+      out.profile.push(real(wa), Ticks{1});
+      if (mid_reverse > 0) out.profile.push(-drive, Ticks{mid_reverse});
+      if (three) out.profile.push(real(wc), Ticks{1});
+      out.profile.push(real(wb), Ticks{1});
+      out.profile.push(out.hold, Ticks{0});
+      out.switch_tick = j;
+      out.end_tick = end;
+      out.trim1 = real(wa);
+      out.trim2 = real(wb);
+      // Effective instants: the time spent at arc 1 in the reversal tick moves the reversal;
+      // the time spent at the goal's duty in the trailing free ticks moves the end.
+      out.switch_q16 = (std::int64_t{j} << 16) + fx::div_round((wa - w2) << 16, w1 - w2);
+      out.end_q16 = (std::int64_t{end} << 16) - fx::div_round((three ? w2 - wc : 0) << 16, w2) -
+                     fx::div_round((w2 - wb) << 16, w2);
+      return 0;
+    };
+    // Per end: the searched cell first, then the neighbour the reversal trim points to (the
+    // earlier one when it points nowhere: the search stops a tick early more often than late).
+    const auto try_end = [&](std::uint32_t end) -> bool {
+      const int miss = try_cell(end, 0);
+      if (miss == 0) return true;
+      return try_cell(end, miss == 1 ? 2 : 1) == 0;
     };
     // The end lies within two ticks of n_lo almost always: scan 8 ends. Beyond (a hold duty
     // close to the limit, weak drive toward the goal), gallop to a feasible end and bisect back
