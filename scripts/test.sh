@@ -8,6 +8,7 @@ scripts/setup-debian.sh
 jobs=$(nproc 2>/dev/null || echo 2)
 cmake --preset default >/dev/null
 cmake --build --preset default -j "$jobs"
+ctest --preset default -j "$jobs"   # the same suite optimised: catches what -O2 changes
 cmake --preset asan >/dev/null
 cmake --build --preset asan -j "$jobs"
 ctest --preset asan -j "$jobs"
