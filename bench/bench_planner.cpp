@@ -50,7 +50,10 @@ BENCHMARK(BM_MakeModel);
 
 struct NullBridge {
   std::uint32_t period_counts() const noexcept { return 3600; }
-  hal::Status set_compare(std::uint32_t c) noexcept { last = c; return hal::Status::ok; }
+  hal::Status set_compare(std::uint32_t c) noexcept {
+    last = c;
+    return hal::Status::ok;
+  }
   hal::Status set_direction(hal::Direction) noexcept { return hal::Status::ok; }
   hal::Status enable() noexcept { return hal::Status::ok; }
   void disable() noexcept {}

@@ -40,8 +40,8 @@ void BM_FullPlantAveraged1000Ticks(benchmark::State& state) {
 BENCHMARK(BM_FullPlantAveraged1000Ticks)->Unit(benchmark::kMicrosecond);
 
 void BM_FullPlantSwitching20kHz1000Ticks(benchmark::State& state) {
-  auto plant = ldm::host::make_full_plant(ldm::host::default_plant(),
-                                          {ldm::host::PwmModel::switching, 20000.0});
+  auto plant =
+      ldm::host::make_full_plant(ldm::host::default_plant(), {ldm::host::PwmModel::switching, 20000.0});
   run_ticks(state, *plant);
 }
 BENCHMARK(BM_FullPlantSwitching20kHz1000Ticks)->Unit(benchmark::kMillisecond);

@@ -24,8 +24,8 @@ inline constexpr std::uint32_t kPwmPeriodCounts = kPwmTimerHz / kPwmHz;  // 3600
 static_assert(kPwmTimerHz % kPwmHz == 0 && kPwmPeriodCounts <= hal::stm32::kMaxPwmPeriodCounts);
 
 struct ClockReport {
-  bool hse_ready;           // false: no crystal; the core stays on HSI at 8 MHz
-  bool pll_ready;           // false: PLL never locked; the core stays on HSI
+  bool hse_ready;            // false: no crystal; the core stays on HSI at 8 MHz
+  bool pll_ready;            // false: PLL never locked; the core stays on HSI
   std::uint32_t wait_loops;  // polls spent waiting on ready flags
 };
 // HSE -> PLL x9 -> 72 MHz, APB1 36 MHz, APB2 72 MHz, flash 2 wait states. Bounded waits.

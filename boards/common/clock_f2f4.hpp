@@ -1,11 +1,12 @@
 // The STM32F2/F4 clock bring-up shared by the Netduino boards: HSE -> PLL -> SYSCLK with the
 // flash wait states and bus prescalers set first. Every ready flag is polled a bounded number
 // of times and reported: QEMU's RCC reads 0, so there the core stays on its modelled clock.
-// Include after the board's board.hpp (it returns the board's ClockReport).
+// It returns the ClockReport of the board being built (its board.hpp is on the include path).
 #pragma once
 
 #include <cstdint>
 
+#include "board.hpp"
 #include "bounded_wait.hpp"
 #include "ldm/hal/stm32/rcc_f2f4.hpp"
 

@@ -39,10 +39,10 @@ constexpr VectorTable<IrqCount> make_vector_table() {
   VectorTable<IrqCount> t{};
   t.initial_sp = _estack;
   for (Handler& h : t.system) h = Default_Handler;
-  t.system[0] = Reset_Handler;  // exception 1
+  t.system[0] = Reset_Handler;                                      // exception 1
   t.system[6] = t.system[7] = t.system[8] = t.system[9] = nullptr;  // reserved, 7-10
-  t.system[12] = nullptr;                                            // reserved, 13
-  t.system[14] = SysTick_Handler;  // exception 15
+  t.system[12] = nullptr;                                           // reserved, 13
+  t.system[14] = SysTick_Handler;                                   // exception 15
   for (Handler& h : t.irq) h = Default_Handler;
   return t;
 }

@@ -1,8 +1,8 @@
 // Netduino 2 clock tree: 25 MHz HSE / 25 * 240 / 2 -> SYSCLK 120 MHz (48 MHz USB from /5);
 // AHB 120, APB1 30, APB2 60 MHz (their maxima); RM0033 flash latency: 3 wait states for
 // 90..120 MHz at 2.7..3.6 V.
-#include "board.hpp"
 #include "../common/clock_f2f4.hpp"
+#include "board.hpp"
 
 namespace ldm::board {
 

@@ -5,6 +5,6 @@ namespace {
 constexpr std::size_t kIrqCount = 81;
 }
 
-extern "C" __attribute__((section(".isr_vector"), used)) constinit const
-    ldm::board::startup::VectorTable<kIrqCount> vector_table =
-        ldm::board::startup::make_vector_table<kIrqCount>();
+extern "C"
+    __attribute__((section(".isr_vector"), used)) constinit const ldm::board::startup::VectorTable<kIrqCount>
+        vector_table = ldm::board::startup::make_vector_table<kIrqCount>();

@@ -17,11 +17,11 @@ inline constexpr std::uint32_t kLeadTicks = 4;
 inline constexpr std::uint32_t kRunTicks = 2600;
 
 inline constexpr std::array<TimedCommand, 7> kSequence{{
-    {10, {CommandKind::move, PositionNm{10'000'000}}},   // up
-    {500, {CommandKind::move, PositionNm{2'000'000}}},   // down
-    {1000, {CommandKind::move, PositionNm{12'000'000}}}, // up again...
-    {1120, {CommandKind::move, PositionNm{-4'000'000}}}, // ...retargeted mid-move, past the start
-    {1700, {CommandKind::fault, {}}},                    // fault: bridge off, latched
+    {10, {CommandKind::move, PositionNm{10'000'000}}},    // up
+    {500, {CommandKind::move, PositionNm{2'000'000}}},    // down
+    {1000, {CommandKind::move, PositionNm{12'000'000}}},  // up again...
+    {1120, {CommandKind::move, PositionNm{-4'000'000}}},  // ...retargeted mid-move, past the start
+    {1700, {CommandKind::fault, {}}},                     // fault: bridge off, latched
     {1800, {CommandKind::clear_fault, {}}},
     {1900, {CommandKind::move, PositionNm{5'000'000}}},  // moves again after clearing
 }};

@@ -20,4 +20,6 @@ ldm::Controller<NullBridge> controller{bridge, model, ldm::Duty::full()};
 }  // namespace
 
 extern "C" void ldm_check_tick() { controller.on_tick(); }
-extern "C" int ldm_check_move(int target_nm) { return controller.move_to(ldm::PositionNm{target_nm}).ok() ? 1 : 0; }
+extern "C" int ldm_check_move(int target_nm) {
+  return controller.move_to(ldm::PositionNm{target_nm}).ok() ? 1 : 0;
+}

@@ -44,7 +44,9 @@ struct Rig {
       clock.advance();
     }
   }
-  void move(double mm) { ASSERT_TRUE(app.commands().push({CommandKind::move, PositionNm{static_cast<std::int32_t>(mm * 1e6)}})); }
+  void move(double mm) {
+    ASSERT_TRUE(app.commands().push({CommandKind::move, PositionNm{static_cast<std::int32_t>(mm * 1e6)}}));
+  }
   void command(CommandKind k) { ASSERT_TRUE(app.commands().push({k, {}})); }
 };
 
@@ -157,7 +159,7 @@ TEST(Predict, MatchesStepByStepPropagationAlongTheProfile) {
   const State s0{1'000'000, -200'000};
   // Start inside stage 0 with 3 ticks left; predict 20 ticks (into the hold).
   State stepped = s0;
-  const Duty seq[20] = {Duty::from_centi_pct(5000), Duty::from_centi_pct(5000), Duty::from_centi_pct(5000),
+  const Duty seq[20] = {Duty::from_centi_pct(5000),  Duty::from_centi_pct(5000),  Duty::from_centi_pct(5000),
                         Duty::from_centi_pct(-3000), Duty::from_centi_pct(-3000), Duty::from_centi_pct(-3000),
                         Duty::from_centi_pct(-3000), Duty::from_centi_pct(-3000)};
   for (int i = 0; i < 20; ++i) {

@@ -22,7 +22,8 @@ TEST(Estimator, TracksTheExactSolutionOverAThreeStageProfile) {
   const double w = 50.0, zeta = 0.3, gain_nm = 66'666'667.0;
   const auto m = make_model(ModelSpec{50'000'000, 300'000, 66'666'667, 100}).value();
   Estimator est{m};
-  const Duty d1 = Duty::from_centi_pct(6000), d2 = Duty::from_centi_pct(-6000), d3 = Duty::from_centi_pct(1500);
+  const Duty d1 = Duty::from_centi_pct(6000), d2 = Duty::from_centi_pct(-6000),
+             d3 = Duty::from_centi_pct(1500);
   const int t1 = 120, t2 = 80, n = 3000;
   double worst = 0;
   for (int k = 1; k <= n; ++k) {

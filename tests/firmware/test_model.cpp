@@ -77,7 +77,8 @@ TEST(Model, AdvanceEqualsRepeatedSteps) {
 TEST(Model, RejectsOutOfRangeSpecsWithTheReason) {
   EXPECT_EQ(make_model(ModelSpec{4'999'999, 0, 1'000'000, 100}).error(), ModelError::omega_out_of_range);
   EXPECT_EQ(make_model(ModelSpec{500'000'001, 0, 1'000'000, 100}).error(), ModelError::omega_out_of_range);
-  EXPECT_EQ(make_model(ModelSpec{50'000'000, 1'500'001, 1'000'000, 100}).error(), ModelError::zeta_out_of_range);
+  EXPECT_EQ(make_model(ModelSpec{50'000'000, 1'500'001, 1'000'000, 100}).error(),
+            ModelError::zeta_out_of_range);
   EXPECT_EQ(make_model(ModelSpec{50'000'000, 0, 999, 100}).error(), ModelError::gain_out_of_range);
   EXPECT_EQ(make_model(ModelSpec{50'000'000, 0, 1'000'000, 19}).error(), ModelError::tick_out_of_range);
   EXPECT_EQ(make_model(ModelSpec{50'000'000, 0, 1'000'000, 1001}).error(), ModelError::tick_out_of_range);

@@ -32,12 +32,14 @@ Model model_for(double w, double zeta) {
   return m.value();
 }
 
-Duty duty_of(double fraction) { return Duty::from_q16(static_cast<std::int32_t>(std::lround(fraction * 65536))); }
+Duty duty_of(double fraction) {
+  return Duty::from_q16(static_cast<std::int32_t>(std::lround(fraction * 65536)));
+}
 
 // Settling time (2 % band of the move around the target) of the exact continuous bang-bang,
 // sampled every tick / 16.
-double reference_settling_s(const host::PlantParams& p, const host::BangBang& bb, double duty_max,
-                            double x0, double target) {
+double reference_settling_s(const host::PlantParams& p, const host::BangBang& bb, double duty_max, double x0,
+                            double target) {
   auto plant = host::make_ideal_plant(p);
   plant->reset(host::PlantState{x0, 0.0, 0.0});
   const double dt = kTick / 16;
@@ -50,8 +52,9 @@ double reference_settling_s(const host::PlantParams& p, const host::BangBang& bb
     const double edges[2] = {bb.t1_s, bb.total_s()};
     for (double e : edges)
       if (e > t + 1e-15 && e < t + step) step = e - t;
-    const double u = t < bb.t1_s - 1e-15 ? bb.first_sign * duty_max
-                     : t < bb.total_s() - 1e-15 ? -bb.first_sign * duty_max : bb.hold_duty;
+    const double u = t < bb.t1_s - 1e-15        ? bb.first_sign * duty_max
+                     : t < bb.total_s() - 1e-15 ? -bb.first_sign * duty_max
+                                                : bb.hold_duty;
     plant->advance(step, u);
     t += step;
     ts.push_back(t);
@@ -93,8 +96,8 @@ struct Case {
 
 std::string describe(const Case& c) {
   std::ostringstream os;
-  os << "w " << c.w << " zeta " << c.zeta << " limit " << c.limit << " from " << c.from_frac
-     << " to " << c.to_frac << " (of the holdable range)";
+  os << "w " << c.w << " zeta " << c.zeta << " limit " << c.limit << " from " << c.from_frac << " to "
+     << c.to_frac << " (of the holdable range)";
   return os.str();
 }
 
@@ -134,7 +137,8 @@ TEST(Planner, RestToRestOverTheDocumentedRangeIsOptimalAndLandsOnTarget) {
           EXPECT_LE(metrics.steady_state_error_pct, 0.5);
           EXPECT_LE(std::fabs(run.end.v_mps) / w, 0.005 * std::fabs(xf - x0)) << "still moving";
           worst_ratio = std::fmax(worst_ratio, metrics.settling_time_s / ref_settle);
-          worst_excess_ticks = std::fmax(worst_excess_ticks, (metrics.settling_time_s - 1.02 * ref_settle) / kTick);
+          worst_excess_ticks =
+              std::fmax(worst_excess_ticks, (metrics.settling_time_s - 1.02 * ref_settle) / kTick);
           ++cases;
         }
       }
@@ -142,8 +146,10 @@ TEST(Planner, RestToRestOverTheDocumentedRangeIsOptimalAndLandsOnTarget) {
   }
   RecordProperty("cases", cases);
   RecordProperty("worst_settling_ratio", std::to_string(worst_ratio));
-  std::printf("rest-to-rest: %d cases, worst settling / continuous optimum = %.4f, "
-              "worst (settling - 1.02 x optimum) = %.2f ticks\n", cases, worst_ratio, worst_excess_ticks);
+  std::printf(
+      "rest-to-rest: %d cases, worst settling / continuous optimum = %.4f, "
+      "worst (settling - 1.02 x optimum) = %.2f ticks\n",
+      cases, worst_ratio, worst_excess_ticks);
 }
 
 // Retarget mid-move: the plan starts from the firmware's estimate of the moving state, still
@@ -152,7 +158,8 @@ TEST(Planner, RetargetFromAMovingStateEndsAtRestOnTheNewTarget) {
   int cases = 0;
   for (double w : {5.0, 40.0, 500.0}) {
     for (double zeta : {0.0, 0.4, 1.0, 1.5}) {
-      for (auto [to1, frac, to2] : {std::tuple{0.8, 0.3, -0.5}, {0.8, 0.6, 0.3}, {-0.7, 0.5, -0.9}, {0.5, 0.8, 0.55}}) {
+      for (auto [to1, frac, to2] :
+           {std::tuple{0.8, 0.3, -0.5}, {0.8, 0.6, 0.3}, {-0.7, 0.5, -0.9}, {0.5, 0.8, 0.55}}) {
         SCOPED_TRACE("w " + std::to_string(w) + " zeta " + std::to_string(zeta) + " to " +
                      std::to_string(to1) + " at " + std::to_string(frac) + " then " + std::to_string(to2));
         const Model m = model_for(w, zeta);
@@ -177,10 +184,12 @@ TEST(Planner, RetargetFromAMovingStateEndsAtRestOnTheNewTarget) {
         const double xf = to2 * kGain;
         const auto plan = ctl.move_to(PositionNm{static_cast<std::int32_t>(std::lround(xf * 1e9))});
         ASSERT_TRUE(plan.ok()) << to_string(plan.error());
-        const auto ref = host::solve_bang_bang({w, zeta, kGain}, 1.0, est.x_nm * 1e-9, est.y_nm * 1e-9 * w, xf);
+        const auto ref =
+            host::solve_bang_bang({w, zeta, kGain}, 1.0, est.x_nm * 1e-9, est.y_nm * 1e-9 * w, xf);
         ASSERT_TRUE(ref.solution.has_value()) << ref.error;
         EXPECT_NEAR(static_cast<double>(plan.value().switch_q16) / 65536.0, ref.solution->t1_s / kTick, 1.0);
-        EXPECT_NEAR(static_cast<double>(plan.value().end_q16) / 65536.0, ref.solution->total_s() / kTick, 1.0);
+        EXPECT_NEAR(static_cast<double>(plan.value().end_q16) / 65536.0, ref.solution->total_s() / kTick,
+                    1.0);
         const double move = std::fabs(xf - truth.x_m);
         for (std::uint32_t k = 0; k < plan.value().end_tick + 50; ++k) {
           ctl.on_tick();
@@ -200,10 +209,13 @@ TEST(Planner, RejectsWhatItCannotDoWithTheReason) {
   const Model m = model_for(50, 0.7);
   const State rest{};
   const PositionNm near_limit{static_cast<std::int32_t>(kGain * 0.5 * 1e9)};
-  EXPECT_EQ(plan_optimal(m, rest, near_limit, Duty::from_centi_pct(5000)).error(), PlanError::target_not_holdable);
+  EXPECT_EQ(plan_optimal(m, rest, near_limit, Duty::from_centi_pct(5000)).error(),
+            PlanError::target_not_holdable);
   EXPECT_EQ(plan_optimal(m, rest, PositionNm{1000}, Duty{}).error(), PlanError::duty_limit_invalid);
-  EXPECT_EQ(plan_optimal(m, rest, PositionNm{1000}, Duty::from_q16(70000)).error(), PlanError::duty_limit_invalid);
-  EXPECT_EQ(plan_optimal(m, State{1 << 30, 0}, PositionNm{1000}, Duty::full()).error(), PlanError::state_out_of_range);
+  EXPECT_EQ(plan_optimal(m, rest, PositionNm{1000}, Duty::from_q16(70000)).error(),
+            PlanError::duty_limit_invalid);
+  EXPECT_EQ(plan_optimal(m, State{1 << 30, 0}, PositionNm{1000}, Duty::full()).error(),
+            PlanError::state_out_of_range);
   // Already at rest on target: just hold.
   const auto hold = plan_optimal(m, State{m.rest_nm(Duty::from_centi_pct(1500)), 0},
                                  PositionNm{m.rest_nm(Duty::from_centi_pct(1500))}, Duty::full());

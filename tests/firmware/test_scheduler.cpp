@@ -57,13 +57,12 @@ TEST(Scheduler, PlaysEachStageForExactlyItsTicksAndHoldsTheLast) {
   const std::int32_t c = Duty::from_centi_pct(1000).q16();
   EXPECT_EQ(r.run(8), (std::vector<std::int32_t>{a, a, a, b, b, c, c, c}));
   // Outputs change only at stage boundaries; the direction flips with the compare at 0 first.
-  const std::vector<BridgeEvent> want{
-      {TickStamp{0}, Kind::disable, 0},   {TickStamp{0}, Kind::enable, 1},
-      {TickStamp{0}, Kind::compare, 0},   {TickStamp{0}, Kind::direction, 0},
-      {TickStamp{0}, Kind::compare, 500}, {TickStamp{3}, Kind::compare, 0},
-      {TickStamp{3}, Kind::direction, 1}, {TickStamp{3}, Kind::compare, 250},
-      {TickStamp{5}, Kind::compare, 0},   {TickStamp{5}, Kind::direction, 0},
-      {TickStamp{5}, Kind::compare, 100}};
+  const std::vector<BridgeEvent> want{{TickStamp{0}, Kind::disable, 0},   {TickStamp{0}, Kind::enable, 1},
+                                      {TickStamp{0}, Kind::compare, 0},   {TickStamp{0}, Kind::direction, 0},
+                                      {TickStamp{0}, Kind::compare, 500}, {TickStamp{3}, Kind::compare, 0},
+                                      {TickStamp{3}, Kind::direction, 1}, {TickStamp{3}, Kind::compare, 250},
+                                      {TickStamp{5}, Kind::compare, 0},   {TickStamp{5}, Kind::direction, 0},
+                                      {TickStamp{5}, Kind::compare, 100}};
   EXPECT_EQ(r.bridge.events(), want);
   EXPECT_EQ(r.sched.state(), SchedulerState::running);
 }

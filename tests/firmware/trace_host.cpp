@@ -32,8 +32,9 @@ int main(int argc, char** argv) {
       return 2;
     }
   } else if (argc != 1) {
-    std::fprintf(stderr, "usage: ldm-trace-host [--period COUNTS]\n"
-                         "Plays the fixed trace sequence on the fake bridge and prints every bridge call.\n");
+    std::fprintf(stderr,
+                 "usage: ldm-trace-host [--period COUNTS]\n"
+                 "Plays the fixed trace sequence on the fake bridge and prints every bridge call.\n");
     return argc == 2 && std::string_view{argv[1]} == "--help" ? 0 : 2;
   }
   const auto model = make_model(trace::kModel);
@@ -63,7 +64,7 @@ int main(int argc, char** argv) {
   }
   const Status st = app.status();
   std::printf("status state %u fault %u target %d estimate %d plans %u rejected %u stale %u overflow %u\n",
-              static_cast<unsigned>(st.state), static_cast<unsigned>(st.fault), st.target.nm(), st.estimate.nm(),
-              st.plans, st.rejected, st.stale, bridge.overflowed() ? 1u : 0u);
+              static_cast<unsigned>(st.state), static_cast<unsigned>(st.fault), st.target.nm(),
+              st.estimate.nm(), st.plans, st.rejected, st.stale, bridge.overflowed() ? 1u : 0u);
   return 0;
 }

@@ -73,10 +73,9 @@ TEST(FitTable1, HonestFitThatIsTheDefaultPlant) {
   for (std::size_t i = 0; i < 4; ++i) {
     const PaperRow& row = paper_table1()[i];
     const StepMetrics& m = r.model_metrics[i];
-    std::printf("%-10s %6.1f vs %6.2f %7.1f vs %7.2f %5.1f vs %5.2f %5.1f vs %5.2f\n",
-                row.name.c_str(), row.rise_ms, m.rise_time_s * 1e3, row.settle_ms,
-                m.settling_time_s * 1e3, row.overshoot_pct, m.overshoot_pct, row.reverse_pct,
-                m.reverse_pct);
+    std::printf("%-10s %6.1f vs %6.2f %7.1f vs %7.2f %5.1f vs %5.2f %5.1f vs %5.2f\n", row.name.c_str(),
+                row.rise_ms, m.rise_time_s * 1e3, row.settle_ms, m.settling_time_s * 1e3, row.overshoot_pct,
+                m.overshoot_pct, row.reverse_pct, m.reverse_pct);
   }
 
   {

@@ -68,8 +68,7 @@ TEST(StepMetrics, FirstOrderExponential) {
 TEST(StepMetrics, DownwardMoveIsNormalised) {
   // The same exponential, from 20 mm down to 12 mm.
   const double tau_s = 0.01;
-  const auto s =
-      sample([&](double t) { return 0.020 - 0.008 * (1.0 - std::exp(-t / tau_s)); }, 0.2, 1e-5);
+  const auto s = sample([&](double t) { return 0.020 - 0.008 * (1.0 - std::exp(-t / tau_s)); }, 0.2, 1e-5);
   const StepMetrics m = step_metrics(s.t_s, s.x_m, 0.0, 0.020, 0.012);
   EXPECT_NEAR(m.rise_time_s, std::log(9.0) * tau_s, 1e-8);
   EXPECT_NEAR(m.settling_time_s, std::log(50.0) * tau_s, 1e-8);
@@ -85,13 +84,10 @@ TEST(StepMetrics, UnderdampedSecondOrderOvershoot) {
   const double a = zeta * w;
   const double b = w * std::sqrt(1.0 - zeta * zeta);
   const auto s = sample(
-      [&](double t) {
-        return 0.01 * (1.0 - std::exp(-a * t) * (std::cos(b * t) + a / b * std::sin(b * t)));
-      },
+      [&](double t) { return 0.01 * (1.0 - std::exp(-a * t) * (std::cos(b * t) + a / b * std::sin(b * t))); },
       1.0, 1e-6);
   const StepMetrics m = step_metrics(s.t_s, s.x_m, 0.0, 0.0, 0.01);
-  EXPECT_NEAR(m.overshoot_pct,
-              100.0 * std::exp(-std::numbers::pi * zeta / std::sqrt(1 - zeta * zeta)), 1e-6);
+  EXPECT_NEAR(m.overshoot_pct, 100.0 * std::exp(-std::numbers::pi * zeta / std::sqrt(1 - zeta * zeta)), 1e-6);
   // Undershoot after the overshoot counts as reverse movement, from the target: the first
   // trough is at 2 pi / wd, 1 - OS^2 of the way.
   const double os = std::exp(-std::numbers::pi * zeta / std::sqrt(1 - zeta * zeta));
@@ -100,8 +96,7 @@ TEST(StepMetrics, UnderdampedSecondOrderOvershoot) {
 
 TEST(StepMetrics, DipBeforeTheTargetIsReverseMovement) {
   // Up to 70 %, back to 60 %, then on to the target: 10 % reverse, no overshoot.
-  const std::vector<std::pair<double, double>> c{
-      {0.0, 0.0}, {0.010, 0.7}, {0.014, 0.6}, {0.030, 1.0}};
+  const std::vector<std::pair<double, double>> c{{0.0, 0.0}, {0.010, 0.7}, {0.014, 0.6}, {0.030, 1.0}};
   const auto s = sample([&](double t) { return 0.005 * corners(c, t); }, 0.1, 1e-4);
   const StepMetrics m = step_metrics(s.t_s, s.x_m, 0.0, 0.0, 0.005);
   EXPECT_NEAR(m.reverse_pct, 10.0, 1e-9);
@@ -113,8 +108,7 @@ TEST(StepMetrics, DipBeforeTheTargetIsReverseMovement) {
 
 TEST(StepMetrics, ReturnFromOvershootIsNotReverseButUndershootIs) {
   // Overshoot to 120 %, back through the target to 95 %, then settle on it.
-  const std::vector<std::pair<double, double>> c{
-      {0.0, 0.0}, {0.010, 1.2}, {0.020, 0.95}, {0.030, 1.0}};
+  const std::vector<std::pair<double, double>> c{{0.0, 0.0}, {0.010, 1.2}, {0.020, 0.95}, {0.030, 1.0}};
   const auto s = sample([&](double t) { return -0.002 * corners(c, t); }, 0.1, 1e-4);
   const StepMetrics m = step_metrics(s.t_s, s.x_m, 0.0, 0.0, -0.002);  // a downward move
   EXPECT_NEAR(m.overshoot_pct, 20.0, 1e-9);

@@ -105,14 +105,24 @@ TEST(PlantParams, ValidateNamesTheFirstBadParameter) {
       {[](PlantParams& p) { p.back_emf_v_s_per_m = -1.0; }, "back-EMF constant must be >= 0 V s/m (got -1)"},
       {[](PlantParams& p) { p.friction_n = -0.5; }, "friction must be >= 0 N (got -0.5)"},
       {[](PlantParams& p) { p.stop_low_m = 0.03; }, "stop_low must be < stop_high (got 0.03 m >= 0.02 m)"},
-      {[](PlantParams& p) { p.stop_high_m = p.stop_low_m; }, "stop_low must be < stop_high (got -0.02 m >= -0.02 m)"},
-      {[](PlantParams& p) { p.mass_kg = std::numeric_limits<double>::quiet_NaN(); }, "mass must be > 0 kg (got nan)"},
-      {[](PlantParams& p) { p.mass_kg = std::numeric_limits<double>::infinity(); }, "mass must be > 0 kg (got inf)"},
-      {[](PlantParams& p) { p.damping_ns_per_m = std::numeric_limits<double>::infinity(); }, "damping must be >= 0 N s/m (got inf)"},
-      {[](PlantParams& p) { p.stop_high_m = std::numeric_limits<double>::infinity(); }, "stop_high must be finite (got inf)"},
-      {[](PlantParams& p) { p.stop_low_m = -std::numeric_limits<double>::infinity(); }, "stop_low must be finite (got -inf)"},
+      {[](PlantParams& p) { p.stop_high_m = p.stop_low_m; },
+       "stop_low must be < stop_high (got -0.02 m >= -0.02 m)"},
+      {[](PlantParams& p) { p.mass_kg = std::numeric_limits<double>::quiet_NaN(); },
+       "mass must be > 0 kg (got nan)"},
+      {[](PlantParams& p) { p.mass_kg = std::numeric_limits<double>::infinity(); },
+       "mass must be > 0 kg (got inf)"},
+      {[](PlantParams& p) { p.damping_ns_per_m = std::numeric_limits<double>::infinity(); },
+       "damping must be >= 0 N s/m (got inf)"},
+      {[](PlantParams& p) { p.stop_high_m = std::numeric_limits<double>::infinity(); },
+       "stop_high must be finite (got inf)"},
+      {[](PlantParams& p) { p.stop_low_m = -std::numeric_limits<double>::infinity(); },
+       "stop_low must be finite (got -inf)"},
       // Two bad parameters: the first in documented order is named.
-      {[](PlantParams& p) { p.friction_n = -1.0; p.stiffness_n_per_m = -1.0; }, "stiffness must be > 0 N/m (got -1)"},
+      {[](PlantParams& p) {
+         p.friction_n = -1.0;
+         p.stiffness_n_per_m = -1.0;
+       },
+       "stiffness must be > 0 N/m (got -1)"},
   };
   for (const auto& c : cases) {
     PlantParams p = default_plant();
@@ -146,35 +156,31 @@ TEST(PlantFactories, RejectInvalidParameters) {
 TEST(IdealPlant, UnderdampedStepMatchesPaperEquation7) {
   for (const double zeta : {0.05, 0.3, 0.7, 0.95}) {
     const double w = 50.0;
-    const double worst = worst_step_error(w, zeta, 0.15, 0.5, [&](double move_m, double t) {
-      return step_underdamped(move_m, w, zeta, t);
-    });
+    const double worst = worst_step_error(
+        w, zeta, 0.15, 0.5, [&](double move_m, double t) { return step_underdamped(move_m, w, zeta, t); });
     EXPECT_LT(worst, 1e-9) << "zeta " << zeta;
   }
 }
 
 TEST(IdealPlant, UndampedStepIsOneMinusCosine) {
   const double w = 50.0;
-  const double worst = worst_step_error(w, 0.0, 0.15, 0.5, [&](double move_m, double t) {
-    return move_m * (1.0 - std::cos(w * t));
-  });
+  const double worst = worst_step_error(
+      w, 0.0, 0.15, 0.5, [&](double move_m, double t) { return move_m * (1.0 - std::cos(w * t)); });
   EXPECT_LT(worst, 1e-9);
 }
 
 TEST(IdealPlant, CriticallyDampedStep) {
   const double w = 50.0;
-  const double worst = worst_step_error(w, 1.0, -0.2, 0.5, [&](double move_m, double t) {
-    return step_critical(move_m, w, t);
-  });
+  const double worst = worst_step_error(w, 1.0, -0.2, 0.5,
+                                        [&](double move_m, double t) { return step_critical(move_m, w, t); });
   EXPECT_LT(worst, 1e-9);
 }
 
 TEST(IdealPlant, OverdampedStepIsTwoExponentials) {
   for (const double zeta : {1.05, 1.5, 2.0}) {
     const double w = 50.0;
-    const double worst = worst_step_error(w, zeta, 0.15, 0.5, [&](double move_m, double t) {
-      return step_overdamped(move_m, w, zeta, t);
-    });
+    const double worst = worst_step_error(
+        w, zeta, 0.15, 0.5, [&](double move_m, double t) { return step_overdamped(move_m, w, zeta, t); });
     EXPECT_LT(worst, 1e-9) << "zeta " << zeta;
   }
 }
@@ -249,9 +255,8 @@ TEST(IdealPlant, ContinuousThroughCriticalDamping) {
   const double w = 50.0;
   for (const double offset : {1e-9, 1e-10, 1e-14}) {
     for (const double zeta : {1.0 - offset, 1.0 + offset}) {
-      const double worst = worst_step_error(w, zeta, 0.15, 0.3, [&](double move_m, double t) {
-        return step_critical(move_m, w, t);
-      });
+      const double worst = worst_step_error(
+          w, zeta, 0.15, 0.3, [&](double move_m, double t) { return step_critical(move_m, w, t); });
       // The true difference is about offset * X; allow rounding on top.
       EXPECT_LT(worst, std::max(2.0 * offset, 1e-12)) << "zeta " << zeta;
     }

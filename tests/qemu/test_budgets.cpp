@@ -107,8 +107,8 @@ int main() {
             if (moving != 0) {  // a third of the way into a move toward `to`
               const auto first = plan_optimal(m, start, to, limit);
               if (!first.ok()) continue;
-              start = predict(m, start, true, first.value().profile, 0, first.value().profile[0].length.count(),
-                              first.value().end_tick / 3, limit);
+              start = predict(m, start, true, first.value().profile, 0,
+                              first.value().profile[0].length.count(), first.value().end_tick / 3, limit);
             }
             const PositionNm target = moving != 0 ? from : to;
             bool planned = false;

@@ -166,9 +166,9 @@ void exercise_through_scheduler(Bridge& b) {
     std::uint32_t compare;
   };
   // compare = round(|duty| * period); Q16 duty rounding is exact for these at these periods.
-  const Expected expected[] = {{Direction::forward, p / 2},     {Direction::forward, p / 2},
-                               {Direction::reverse, p / 4},     {Direction::reverse, p / 4},
-                               {Direction::forward, p / 10},    {Direction::forward, p / 10}};
+  const Expected expected[] = {{Direction::forward, p / 2},  {Direction::forward, p / 2},
+                               {Direction::reverse, p / 4},  {Direction::reverse, p / 4},
+                               {Direction::forward, p / 10}, {Direction::forward, p / 10}};
   for (const Expected& e : expected) {
     scheduler.on_tick();
     sh::write("  tick ");
@@ -188,7 +188,9 @@ using OtherIn1In2Slow = stm32::In1In2Bridge<Tim4, 1, 2, stm32::NoPin, stm32::Dec
 using OtherIn1In2Fast = stm32::In1In2Bridge<Tim4, 3, 4, stm32::NoPin, stm32::Decay::fast>;
 
 template <class B>
-constexpr bool kIsPwmDir = requires { B::kChannel; };
+constexpr bool kIsPwmDir = requires {
+  B::kChannel;
+};
 
 template <class B>
 void exercise_on_tim4(const char* title, std::uint32_t period) {

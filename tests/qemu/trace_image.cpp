@@ -42,8 +42,8 @@ int main() {
     sh::exit(1);
   }
   static Traced bridge{board::bridge()};
-  static TraceApp app{bridge, board::watchdog(), model.value(), Duty::from_q16(trace::kLimitQ16), State{},
-                      Ticks{trace::kLeadTicks}};
+  static TraceApp app{bridge,  board::watchdog(),       model.value(), Duty::from_q16(trace::kLimitQ16),
+                      State{}, Ticks{trace::kLeadTicks}};
   g_bridge = &bridge;
   g_app = &app;
   app.start();

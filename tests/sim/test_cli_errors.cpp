@@ -30,7 +30,8 @@ TEST_P(RejectsBadInput, ExitsTwoWithOneLineAndWritesNothing) {
   EXPECT_EQ(r.status, 2) << r.err;
   EXPECT_EQ(line_count(r.err), 1) << r.err;
   EXPECT_EQ(r.err.rfind("ldm-sim: ", 0), 0u) << r.err;
-  EXPECT_NE(r.err.find(c.mentions), std::string::npos) << "message should mention '" << c.mentions << "': " << r.err;
+  EXPECT_NE(r.err.find(c.mentions), std::string::npos)
+      << "message should mention '" << c.mentions << "': " << r.err;
   EXPECT_EQ(r.out, "");
   EXPECT_FALSE(std::filesystem::exists(dir / "out.csv"));
 }
@@ -77,8 +78,8 @@ class PlantFile : public testing::Test {
   // Runs a 10 mm move with a plant file holding `toml`.
   CliResult run_with(const std::string& toml, std::vector<std::string> extra = {}) {
     write_text(dir_ / "plant.toml", toml);
-    std::vector<std::string> args{"--plant", (dir_ / "plant.toml").string(), "--target-mm", "10", "--json",
-                                  "--duration-ms", "50"};
+    std::vector<std::string> args{
+        "--plant", (dir_ / "plant.toml").string(), "--target-mm", "10", "--json", "--duration-ms", "50"};
     args.insert(args.end(), extra.begin(), extra.end());
     return run_sim(args);
   }
@@ -96,7 +97,9 @@ TEST_F(PlantFile, MalformedTomlIsRejected) { expect_rejected("[plant\nmass_kg = 
 TEST_F(PlantFile, UnknownKeyIsRejected) { expect_rejected("[plant]\nmas_kg = 0.01\n", "mas_kg"); }
 TEST_F(PlantFile, UnknownTableIsRejected) { expect_rejected("[plantt]\nmass_kg = 0.01\n", "plantt"); }
 TEST_F(PlantFile, NonNumberIsRejected) { expect_rejected("[plant]\nmass_kg = \"heavy\"\n", "mass_kg"); }
-TEST_F(PlantFile, OutOfRangeValueIsRejected) { expect_rejected("[plant]\nresistance_ohm = 0\n", "resistance_ohm"); }
+TEST_F(PlantFile, OutOfRangeValueIsRejected) {
+  expect_rejected("[plant]\nresistance_ohm = 0\n", "resistance_ohm");
+}
 
 TEST_F(PlantFile, ValuesReachTheRunAndFlagsOverrideThem) {
   const CliResult r = run_with(
@@ -112,10 +115,12 @@ TEST_F(PlantFile, ValuesReachTheRunAndFlagsOverrideThem) {
 TEST(CliHelp, ProgramHelpExitsZeroAndNamesTheFlags) {
   const CliResult r = run_sim({"--help"});
   EXPECT_EQ(r.status, 0) << r.err;
-  for (const char* flag : {"--plant", "--mass", "--damping", "--stiffness", "--force-constant", "--resistance",
-                           "--supply", "--inductance", "--back-emf", "--friction", "--duty-max", "--tick-us",
-                           "--pwm-hz", "--pwm-model", "--from-mm", "--target-mm", "--profile", "--t1-ms", "--t2-ms",
-                           "--t3-ms", "--stages", "--moves", "--duration-ms", "--csv", "--json", "paper"}) {
+  for (const char* flag :
+       {"--plant",  "--mass",       "--damping",  "--stiffness", "--force-constant", "--resistance",
+        "--supply", "--inductance", "--back-emf", "--friction",  "--duty-max",       "--tick-us",
+        "--pwm-hz", "--pwm-model",  "--from-mm",  "--target-mm", "--profile",        "--t1-ms",
+        "--t2-ms",  "--t3-ms",      "--stages",   "--moves",     "--duration-ms",    "--csv",
+        "--json",   "paper"}) {
     EXPECT_NE(r.out.find(flag), std::string::npos) << "--help does not mention " << flag;
   }
   EXPECT_EQ(r.err, "");
@@ -130,7 +135,8 @@ TEST(CliHelp, PaperHelpExitsZeroAndNamesOut) {
 
 TEST(CliRuntime, UnwritableCsvExitsOne) {
   TempDir dir;
-  const CliResult r = run_sim({"--target-mm", "10", "--duration-ms", "20", "--csv", (dir / "no-dir" / "x.csv").string()});
+  const CliResult r =
+      run_sim({"--target-mm", "10", "--duration-ms", "20", "--csv", (dir / "no-dir" / "x.csv").string()});
   EXPECT_EQ(r.status, 1) << r.err;
   EXPECT_NE(r.err.find("cannot write"), std::string::npos) << r.err;
 }

@@ -3,9 +3,9 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
-#include <ostream>
-#include <numbers>
 #include <cstdio>
+#include <numbers>
+#include <ostream>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -28,7 +28,9 @@ struct PlantCase {
 };
 
 // Readable parameter in test listings (instead of the raw bytes).
-void PrintTo(const PlantCase& c, std::ostream* os) { *os << "omega " << c.omega_rad_s << " rad/s, zeta " << c.zeta; }
+void PrintTo(const PlantCase& c, std::ostream* os) {
+  *os << "omega " << c.omega_rad_s << " rad/s, zeta " << c.zeta;
+}
 
 struct Row {
   double t_s, x_m, v_mps, duty, current_a;
@@ -41,7 +43,8 @@ std::vector<Row> parse_csv(const std::string& text, std::string& header) {
   std::string line;
   while (std::getline(in, line)) {
     Row r{};
-    if (std::sscanf(line.c_str(), "%lf,%lf,%lf,%lf,%lf", &r.t_s, &r.x_m, &r.v_mps, &r.duty, &r.current_a) != 5) {
+    if (std::sscanf(line.c_str(), "%lf,%lf,%lf,%lf,%lf", &r.t_s, &r.x_m, &r.v_mps, &r.duty, &r.current_a) !=
+        5) {
       ADD_FAILURE() << "bad CSV line: " << line;
       break;
     }
@@ -107,12 +110,34 @@ TEST_P(IdealCsvMatchesClosedForm, AllFourKinds) {
     // Long enough to see the transient and part of the hold; at least 50 ms.
     const double duration_s = std::max(0.05, std::round((t_s + 1.2 * period_s) / kTickS) * kTickS);
     const auto csv = dir / ("run" + std::to_string(kind) + ".csv");
-    const CliResult r = run_sim({"--mass", number(kMassKg), "--stiffness", number(stiffness), "--damping",
-                                 number(damping), "--force-constant", number(force_constant), "--resistance",
-                                 number(kResistanceOhm), "--supply", number(kSupplyV), "--inductance", "0",
-                                 "--back-emf", "0", "--friction", "0", "--pwm-model", "averaged", "--duty-max",
-                                 "100", "--stages=" + list, "--duration-ms", number(duration_s * 1e3), "--csv",
-                                 csv.string(), "--json"});
+    const CliResult r = run_sim({"--mass",
+                                 number(kMassKg),
+                                 "--stiffness",
+                                 number(stiffness),
+                                 "--damping",
+                                 number(damping),
+                                 "--force-constant",
+                                 number(force_constant),
+                                 "--resistance",
+                                 number(kResistanceOhm),
+                                 "--supply",
+                                 number(kSupplyV),
+                                 "--inductance",
+                                 "0",
+                                 "--back-emf",
+                                 "0",
+                                 "--friction",
+                                 "0",
+                                 "--pwm-model",
+                                 "averaged",
+                                 "--duty-max",
+                                 "100",
+                                 "--stages=" + list,
+                                 "--duration-ms",
+                                 number(duration_s * 1e3),
+                                 "--csv",
+                                 csv.string(),
+                                 "--json"});
     ASSERT_EQ(r.status, 0) << list << ": " << r.err;
     EXPECT_NE(r.out.find("\"model\":\"ideal\""), std::string::npos) << r.out;
 
@@ -152,8 +177,8 @@ TEST_P(IdealCsvMatchesClosedForm, AllFourKinds) {
 
 // omega across 5..500 rad/s and zeta across 0..0.95 (the closed form is for zeta < 1).
 const PlantCase kPlants[] = {
-    {5.0, 0.0},   {5.0, 0.5},   {5.0, 0.95},  {40.0, 0.0},   {42.0, 0.78}, {120.0, 0.2},
-    {120.0, 0.95}, {500.0, 0.0}, {500.0, 0.3}, {500.0, 0.95},
+    {5.0, 0.0},   {5.0, 0.5},    {5.0, 0.95},  {40.0, 0.0},  {42.0, 0.78},
+    {120.0, 0.2}, {120.0, 0.95}, {500.0, 0.0}, {500.0, 0.3}, {500.0, 0.95},
 };
 
 std::string plant_name(const testing::TestParamInfo<PlantCase>& info) {

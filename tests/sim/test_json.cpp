@@ -4,10 +4,9 @@
 
 #include <cmath>
 #include <cstdio>
+#include <nlohmann/json.hpp>
 #include <optional>
 #include <sstream>
-
-#include <nlohmann/json.hpp>
 
 #include "ldm/host/plant.hpp"
 #include "sim_cli.hpp"
@@ -63,8 +62,8 @@ void expect_beats_paper(const nlohmann::json& j) {
 TEST(JsonReport, HasTheMetricsAndTheStagesPlayed) {
   const auto j = run_json({"--target-mm", "10"});
   ASSERT_TRUE(j);
-  for (const char* key : {"rise_time_s", "settling_time_s", "overshoot_pct", "reverse_pct", "steady_state_error_pct",
-                          "target_m", "start_m", "final_x_m"}) {
+  for (const char* key : {"rise_time_s", "settling_time_s", "overshoot_pct", "reverse_pct",
+                          "steady_state_error_pct", "target_m", "start_m", "final_x_m"}) {
     ASSERT_TRUE(j->contains(key)) << key;
     EXPECT_TRUE((*j)[key].is_number()) << key << ": " << (*j)[key];
   }
@@ -80,7 +79,7 @@ TEST(JsonReport, HasTheMetricsAndTheStagesPlayed) {
   }
   EXPECT_GT(stages[0]["duty_pct"].get<double>(), 0.0);  // toward the target first
   EXPECT_GT(stages[0]["duration_s"].get<double>(), 0.0);
-  EXPECT_EQ(stages.back()["duration_s"].get<double>(), 0.0);          // the hold
+  EXPECT_EQ(stages.back()["duration_s"].get<double>(), 0.0);         // the hold
   EXPECT_NEAR(stages.back()["duty_pct"].get<double>(), 15.0, 0.01);  // 15 % holds 10 mm
   ASSERT_EQ((*j)["moves"].size(), 1u);
   EXPECT_EQ((*j)["moves"][0]["stages"], stages);
@@ -162,7 +161,8 @@ double velocity_at(const std::string& csv_text, double t_s) {
 void check_retarget(const std::vector<std::string>& plant_flags, bool ideal) {
   TempDir dir;
   const auto csv = dir / "moves.csv";
-  const auto j = run_json(plant_flags + std::vector<std::string>{"--moves", "0:10,15:4", "--csv", csv.string()});
+  const auto j =
+      run_json(plant_flags + std::vector<std::string>{"--moves", "0:10,15:4", "--csv", csv.string()});
   ASSERT_TRUE(j);
   const auto& moves = (*j)["moves"];
   ASSERT_EQ(moves.size(), 2u);

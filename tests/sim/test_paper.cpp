@@ -1,7 +1,6 @@
 // `ldm-sim paper`: prints Table 1 with every row and writes the five PNG figures. Needs
 // matplotlib: a machine without it fails here (it must be installed, not skipped).
 #include <gtest/gtest.h>
-
 #include <unistd.h>
 
 #include <cstdlib>
@@ -22,15 +21,16 @@ bool python_has_matplotlib() {
 
 TEST(Paper, PrintsTable1AndWritesTheFiveFigures) {
   ASSERT_TRUE(python_has_matplotlib())
-      << system_python() << " cannot import matplotlib: install python3-matplotlib (scripts/setup-debian.sh does)";
+      << system_python()
+      << " cannot import matplotlib: install python3-matplotlib (scripts/setup-debian.sh does)";
   TempDir dir;
   const auto out = dir / "figures";
   const CliResult r = run_sim({"paper", "--out", out.string()});
   ASSERT_EQ(r.status, 0) << r.err << r.out;
   for (const char* row : {"single", "dual", "triple", "quadruple", "optimal"})
     EXPECT_NE(r.out.find(row), std::string::npos) << "table lacks the row " << row << "\n" << r.out;
-  for (const char* text : {"Table 1", "omega", "zeta", "duty_high", "cost", "Residuals", "not self-consistent",
-                           "speed-up", "full model", "writing fig09_dual.png"})
+  for (const char* text : {"Table 1", "omega", "zeta", "duty_high", "cost", "Residuals",
+                           "not self-consistent", "speed-up", "full model", "writing fig09_dual.png"})
     EXPECT_NE(r.out.find(text), std::string::npos) << "output lacks '" << text << "'\n" << r.out;
   for (const char* png : {"fig08_single.png", "fig09_dual.png", "fig10_triple.png", "fig11_quadruple.png",
                           "fig_optimal_vs_paper.png"}) {

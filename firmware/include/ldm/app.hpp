@@ -27,11 +27,11 @@ struct Status {
   PositionNm estimate{};
   Duty applied{};
   std::uint32_t tick = 0;
-  std::uint32_t plans = 0;           // profiles handed to the scheduler
-  std::uint32_t rejected = 0;        // move commands refused
+  std::uint32_t plans = 0;     // profiles handed to the scheduler
+  std::uint32_t rejected = 0;  // move commands refused
   Reject last_reject = Reject::none;
-  PlanError last_plan_error{};       // valid when last_reject is plan_failed
-  std::uint32_t stale = 0;           // plans that missed their start tick (then replanned)
+  PlanError last_plan_error{};  // valid when last_reject is plan_failed
+  std::uint32_t stale = 0;      // plans that missed their start tick (then replanned)
 };
 
 template <hal::HBridge Bridge, hal::Watchdog Dog, std::size_t QueueSize = 8>
@@ -73,9 +73,7 @@ class App {
           s.fault(Fault::external);
           has_target_ = false;
           break;
-        case CommandKind::clear_fault:
-          s.clear_fault();
-          break;
+        case CommandKind::clear_fault: s.clear_fault(); break;
       }
     }
     ctl_.on_tick();

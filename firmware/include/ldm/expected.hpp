@@ -8,7 +8,8 @@ namespace ldm {
 template <class T, class E>
 class Expected {
  public:
-  constexpr Expected(T value) : value_{std::move(value)}, error_{}, ok_{true} {}  // NOLINT: implicit by design
+  constexpr Expected(T value)
+      : value_{std::move(value)}, error_{}, ok_{true} {}  // NOLINT: implicit by design
   static constexpr Expected failure(E error) { return Expected{error, 0}; }
   constexpr bool ok() const { return ok_; }
   constexpr explicit operator bool() const { return ok_; }

@@ -14,10 +14,10 @@ namespace ldm {
 // The plant in normalised form: x'' + 2 zeta w x' + w^2 x = w^2 gain u, u the signed duty.
 // Documented ranges (checked by make_model):
 struct ModelSpec {
-  std::uint32_t omega_urad_s = 0;      // natural frequency w, 5e6 .. 5e8 urad/s (5 .. 500 rad/s)
-  std::uint32_t zeta_ppm = 0;          // damping ratio in millionths, 0 .. 1'500'000
-  std::int32_t gain_nm_per_duty = 0;   // rest position at 100 % duty, 1e3 .. 2^29 nm
-  std::uint32_t tick_us = 100;         // scheduler tick, 20 .. 1000 us (so w * tick <= 0.5)
+  std::uint32_t omega_urad_s = 0;     // natural frequency w, 5e6 .. 5e8 urad/s (5 .. 500 rad/s)
+  std::uint32_t zeta_ppm = 0;         // damping ratio in millionths, 0 .. 1'500'000
+  std::int32_t gain_nm_per_duty = 0;  // rest position at 100 % duty, 1e3 .. 2^29 nm
+  std::uint32_t tick_us = 100;        // scheduler tick, 20 .. 1000 us (so w * tick <= 0.5)
 };
 
 // The physical parameters in integer milli-units, for a board calibrated in SI values.
@@ -86,8 +86,11 @@ class Model {
     // 32 x 32 -> 64-bit products (one smull/smlal each on a Cortex-M3).
     const std::int32_t dx = s.x_nm - eq_nm;
     const std::int32_t dy = s.y_nm;
-    const std::int32_t nx = static_cast<std::int32_t>((std::int64_t{m.a11} * dx + std::int64_t{m.a12} * dy + half) >> kFrac) + eq_nm;
-    const std::int32_t ny = static_cast<std::int32_t>((std::int64_t{m.a21} * dx + std::int64_t{m.a22} * dy + half) >> kFrac);
+    const std::int32_t nx =
+        static_cast<std::int32_t>((std::int64_t{m.a11} * dx + std::int64_t{m.a12} * dy + half) >> kFrac) +
+        eq_nm;
+    const std::int32_t ny =
+        static_cast<std::int32_t>((std::int64_t{m.a21} * dx + std::int64_t{m.a22} * dy + half) >> kFrac);
     return State{nx, ny};
   }
   // State after n <= kMaxArcTicks ticks under the duty whose rest position is eq_nm;
@@ -132,8 +135,7 @@ constexpr WideMat mul(const WideMat& p, const WideMat& q) {
 
 constexpr bool fits_q30(const WideMat& m) {
   constexpr std::int64_t lim = std::int64_t{1} << 31;
-  return fx::abs64(m.a11) < lim && fx::abs64(m.a12) < lim && fx::abs64(m.a21) < lim &&
-         fx::abs64(m.a22) < lim;
+  return fx::abs64(m.a11) < lim && fx::abs64(m.a12) < lim && fx::abs64(m.a21) < lim && fx::abs64(m.a22) < lim;
 }
 
 }  // namespace detail
@@ -162,10 +164,9 @@ constexpr Expected<Model, ModelError> make_model(const ModelSpec& spec) {
   detail::WideMat term{one, 0, 0, one};
   for (std::int64_t n = 1; n <= 26; ++n) {
     term = detail::mul(term, x);
-    term = detail::WideMat{fx::div_round(term.a11, n), fx::div_round(term.a12, n),
-                           fx::div_round(term.a21, n), fx::div_round(term.a22, n)};
-    sum = detail::WideMat{sum.a11 + term.a11, sum.a12 + term.a12, sum.a21 + term.a21,
-                          sum.a22 + term.a22};
+    term = detail::WideMat{fx::div_round(term.a11, n), fx::div_round(term.a12, n), fx::div_round(term.a21, n),
+                           fx::div_round(term.a22, n)};
+    sum = detail::WideMat{sum.a11 + term.a11, sum.a12 + term.a12, sum.a21 + term.a21, sum.a22 + term.a22};
   }
 
   Model m;
@@ -188,11 +189,11 @@ constexpr Expected<Model, ModelError> make_model(const ModelSpec& spec) {
 // gain = Kf V / (R k). All intermediates stay within 64 bits over the documented ranges.
 constexpr Expected<ModelSpec, ModelError> model_spec_from_physical(const PhysicalSpec& p) {
   using R = Expected<ModelSpec, ModelError>;
-  const bool in_range = p.mass_mg >= 1 && p.mass_mg <= 100'000'000u &&
-                        p.damping_mns_per_m <= 1'000'000u && p.stiffness_mn_per_m >= 1 &&
-                        p.stiffness_mn_per_m <= 1'000'000'000u && p.force_constant_mn_per_a >= 1 &&
-                        p.force_constant_mn_per_a <= 100'000u && p.resistance_mohm >= 1 &&
-                        p.resistance_mohm <= 1'000'000u && p.supply_mv >= 1 && p.supply_mv <= 100'000u;
+  const bool in_range = p.mass_mg >= 1 && p.mass_mg <= 100'000'000u && p.damping_mns_per_m <= 1'000'000u &&
+                        p.stiffness_mn_per_m >= 1 && p.stiffness_mn_per_m <= 1'000'000'000u &&
+                        p.force_constant_mn_per_a >= 1 && p.force_constant_mn_per_a <= 100'000u &&
+                        p.resistance_mohm >= 1 && p.resistance_mohm <= 1'000'000u && p.supply_mv >= 1 &&
+                        p.supply_mv <= 100'000u;
   if (!in_range) return R::failure(ModelError::physical_out_of_range);
   // w^2 [rad^2/s^2] = 1e3 k / m, so w [urad/s] = sqrt(1e15 k / m); split to stay within 64 bits.
   const std::uint64_t w2_q = std::uint64_t{p.stiffness_mn_per_m} * 1'000'000'000u / p.mass_mg;  // 1e6 w^2
@@ -200,7 +201,8 @@ constexpr Expected<ModelSpec, ModelError> model_spec_from_physical(const Physica
   const std::uint64_t w_urad = fx::isqrt(w2_q * 1'000'000u);  // sqrt(1e12 w^2) = 1e6 w
   if (w_urad < 5'000'000u || w_urad > 500'000'000u) return R::failure(ModelError::omega_out_of_range);
   // c/m [1/s] = 1e3 c / m; zeta = (c/m) / (2 w); zeta_ppm = 1e6 (c/m) * 1e6 / (2 w_urad).
-  const std::uint64_t c_over_m_u = std::uint64_t{p.damping_mns_per_m} * 1'000'000'000u / p.mass_mg;  // 1e6 c/m
+  const std::uint64_t c_over_m_u =
+      std::uint64_t{p.damping_mns_per_m} * 1'000'000'000u / p.mass_mg;  // 1e6 c/m
   if (c_over_m_u > (std::uint64_t{1} << 43)) return R::failure(ModelError::zeta_out_of_range);
   const std::uint64_t zeta_ppm = (c_over_m_u * 1'000'000u + w_urad) / (2 * w_urad);
   if (zeta_ppm > 1'500'000u) return R::failure(ModelError::zeta_out_of_range);

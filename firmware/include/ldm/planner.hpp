@@ -35,13 +35,13 @@ constexpr const char* to_string(PlanError e) {
 // The optimal profile and how it was built (for tests, tools and status).
 struct OptimalPlan {
   Profile profile;
-  std::int8_t first_sign = 1;        // +1: the first arc drives at +limit
-  std::uint32_t switch_tick = 0;     // index of the tick carrying the reversal (trim duty 1)
-  std::uint32_t end_tick = 0;        // ticks until the hold starts (the last carries trim duty 2)
-  Duty trim1{};                      // duty of the reversal tick
-  Duty trim2{};                      // duty of the last tick before the hold
+  std::int8_t first_sign = 1;     // +1: the first arc drives at +limit
+  std::uint32_t switch_tick = 0;  // index of the tick carrying the reversal (trim duty 1)
+  std::uint32_t end_tick = 0;     // ticks until the hold starts (the last carries trim duty 2)
+  Duty trim1{};                   // duty of the reversal tick
+  Duty trim2{};                   // duty of the last tick before the hold
   Duty hold{};
-  std::int32_t goal_nm = 0;          // rest position of the hold duty (the target, rounded)
+  std::int32_t goal_nm = 0;  // rest position of the hold duty (the target, rounded)
   // Effective continuous instants in ticks * 2^16: the reversal and the start of the hold,
   // from the trim duties read as the fraction of their tick spent at each neighbouring level.
   std::int64_t switch_q16 = 0;
@@ -98,7 +98,8 @@ constexpr Reach last_true(const Model& m, State s, std::int32_t eq_nm, Pred pred
 // negative for the next half period, so a positive velocity at 2^hint means the zero is later.
 constexpr std::int32_t stop_x(const Model& m, State s, std::int32_t eq_nm, unsigned& hint) {
   if (s.y_nm <= 0) return s.x_nm;
-  const Reach r = last_true(m, s, eq_nm, [](State c) { return c.y_nm > 0; }, hint);
+  const Reach r = last_true(
+      m, s, eq_nm, [](State c) { return c.y_nm > 0; }, hint);
   hint = r.ticks >= 4 ? fx::bit_length(r.ticks) - 2 : 0;
   return r.state.x_nm;
 }
@@ -148,10 +149,11 @@ constexpr bool clip_line(std::int64_t base, std::int64_t slope_q16, std::int64_t
 }  // namespace detail
 
 // Plans the time-optimal move from `start` (any state, moving or at rest) to rest at `target`
-// with |duty| <= limit. Work is bounded: O(kPowers^2) matrix-vector steps for the switch search
-// and at most 30 two-by-two solves for the trim.
-constexpr Expected<OptimalPlan, PlanError> plan_optimal(const Model& m, State start,
-                                                        PositionNm target, Duty limit) {
+// with |duty| <= limit. Work is bounded: at most about 2 x 16 x 16 matrix-vector steps for the
+// switch search, and for the trim at most 8 + 2 x 16 end ticks of two 2x2 solves each, for each
+// of the two first signs (the second only in the rare retry).
+constexpr Expected<OptimalPlan, PlanError> plan_optimal(const Model& m, State start, PositionNm target,
+                                                        Duty limit) {
   using R = Expected<OptimalPlan, PlanError>;
   constexpr std::int32_t kStateLimit = 1 << 30;
   if (limit.q16() <= 0 || limit.q16() > Duty::kOne) return R::failure(PlanError::duty_limit_invalid);
@@ -171,8 +173,8 @@ constexpr Expected<OptimalPlan, PlanError> plan_optimal(const Model& m, State st
     plan.profile.push(plan.hold, Ticks{0});
     return plan;
   }
-  const std::int32_t dev_plus = m.rest_nm(limit) - goal;     // rest of +limit, deviation
-  const std::int32_t dev_minus = m.rest_nm(-limit) - goal;   // rest of -limit, deviation
+  const std::int32_t dev_plus = m.rest_nm(limit) - goal;    // rest of +limit, deviation
+  const std::int32_t dev_minus = m.rest_nm(-limit) - goal;  // rest of -limit, deviation
 
   // First sign: if the move is heading forward (or at rest), brake now and see where it stops;
   // short of the goal -> drive forward first. Mirror for backward motion.
@@ -230,15 +232,16 @@ constexpr Expected<OptimalPlan, PlanError> plan_optimal(const Model& m, State st
     // in them. Try the cells around the search result, shortest end first.
     const std::int64_t gx = m.gamma_x_q12();
     const std::int64_t gy = m.gamma_y_q12();
-    const unsigned gbits = fx::bit_length(static_cast<std::uint64_t>(fx::abs64(gx) > fx::abs64(gy) ? fx::abs64(gx) : fx::abs64(gy)));
+    const unsigned gbits = fx::bit_length(
+        static_cast<std::uint64_t>(fx::abs64(gx) > fx::abs64(gy) ? fx::abs64(gx) : fx::abs64(gy)));
     const int gshift = static_cast<int>(gbits) - 28;  // gamma scaled to ~2^28: nm * 2^(12 - gshift)
-    const State gamma = gshift >= 0
-        ? State{static_cast<std::int32_t>(fx::shift_round(gx, static_cast<unsigned>(gshift))),
-                static_cast<std::int32_t>(fx::shift_round(gy, static_cast<unsigned>(gshift)))}
-        : State{static_cast<std::int32_t>(gx * (std::int64_t{1} << -gshift)),
-                static_cast<std::int32_t>(gy * (std::int64_t{1} << -gshift))};
-    const std::int64_t w1 = std::int64_t{limit.q16()} - frame_sign * hold_q16;    // frame deviation duty, arc 1
-    const std::int64_t w2 = -std::int64_t{limit.q16()} - frame_sign * hold_q16;   // arc 2
+    const State gamma =
+        gshift >= 0 ? State{static_cast<std::int32_t>(fx::shift_round(gx, static_cast<unsigned>(gshift))),
+                            static_cast<std::int32_t>(fx::shift_round(gy, static_cast<unsigned>(gshift)))}
+                    : State{static_cast<std::int32_t>(gx * (std::int64_t{1} << -gshift)),
+                            static_cast<std::int32_t>(gy * (std::int64_t{1} << -gshift))};
+    const std::int64_t w1 = std::int64_t{limit.q16()} - frame_sign * hold_q16;  // frame deviation duty, arc 1
+    const std::int64_t w2 = -std::int64_t{limit.q16()} - frame_sign * hold_q16;  // arc 2
     const std::uint32_t n_lo = n1 + n2_lo > 2 ? n1 + n2_lo : 2;
     const std::uint32_t n_hi = n1 + n2_hi + 4;
     // Free ticks: the reversal tick j and the last two ticks (one when j is the third-last).
@@ -285,7 +288,8 @@ constexpr Expected<OptimalPlan, PlanError> plan_optimal(const Model& m, State st
         const auto scaled = [up](std::int32_t v) {
           return up >= 0 ? fx::abs64(v) << up : fx::abs64(v) >> -up;
         };
-        if (scaled(e0.x_nm) > reach(ma.x_nm, mb.x_nm, mc.x_nm) || scaled(e0.y_nm) > reach(ma.y_nm, mb.y_nm, mc.y_nm))
+        if (scaled(e0.x_nm) > reach(ma.x_nm, mb.x_nm, mc.x_nm) ||
+            scaled(e0.y_nm) > reach(ma.y_nm, mb.y_nm, mc.y_nm))
           return 2;
       }
       const std::int64_t det = std::int64_t{ma.x_nm} * mb.y_nm - std::int64_t{ma.y_nm} * mb.x_nm;
@@ -294,18 +298,21 @@ constexpr Expected<OptimalPlan, PlanError> plan_optimal(const Model& m, State st
       const unsigned det_bits = fx::bit_length(static_cast<std::uint64_t>(fx::abs64(det)));
       // (wa, wb) = A^-1 (-e0) + t A^-1 (-mc), t the second-last tick's duty.
       std::int64_t wa0 = 0, wb0 = 0, da = 0, db = 0;
-      if (!detail::solve_cramer(-(std::int64_t{e0.x_nm} * mb.y_nm - std::int64_t{e0.y_nm} * mb.x_nm), inv_det, det_bits, sh, wa0))
+      if (!detail::solve_cramer(-(std::int64_t{e0.x_nm} * mb.y_nm - std::int64_t{e0.y_nm} * mb.x_nm), inv_det,
+                                det_bits, sh, wa0))
         return 2;
       if (!three) {
         if (wa0 > hi) return 1;
         if (wa0 < lo) return -1;
       }
-      if (!detail::solve_cramer(-(std::int64_t{ma.x_nm} * e0.y_nm - std::int64_t{ma.y_nm} * e0.x_nm), inv_det, det_bits, sh, wb0))
+      if (!detail::solve_cramer(-(std::int64_t{ma.x_nm} * e0.y_nm - std::int64_t{ma.y_nm} * e0.x_nm), inv_det,
+                                det_bits, sh, wb0))
         return 2;
       std::int64_t t_lo = 0, t_hi = 0;
       if (three) {
         // Ratios, Q16, of the response to the second-last tick in the (a, b) basis.
-        if (!detail::solve_cramer(-(std::int64_t{mc.x_nm} * mb.y_nm - std::int64_t{mc.y_nm} * mb.x_nm), inv_det, det_bits, 16, da))
+        if (!detail::solve_cramer(-(std::int64_t{mc.x_nm} * mb.y_nm - std::int64_t{mc.y_nm} * mb.x_nm),
+                                  inv_det, det_bits, 16, da))
           return 2;
         t_lo = lo;
         t_hi = hi;
@@ -313,7 +320,8 @@ constexpr Expected<OptimalPlan, PlanError> plan_optimal(const Model& m, State st
           // No second-last duty brings the reversal trim within the limit: which side?
           return wa0 + fx::shift_round(((lo + hi) / 2) * da, 16) > hi ? 1 : -1;
         }
-        if (!detail::solve_cramer(-(std::int64_t{ma.x_nm} * mc.y_nm - std::int64_t{ma.y_nm} * mc.x_nm), inv_det, det_bits, 16, db) ||
+        if (!detail::solve_cramer(-(std::int64_t{ma.x_nm} * mc.y_nm - std::int64_t{ma.y_nm} * mc.x_nm),
+                                  inv_det, det_bits, 16, db) ||
             !detail::clip_line(wb0, db, lo, hi, t_lo, t_hi))
           return 2;
       } else if (wb0 < lo || wb0 > hi) {
@@ -325,7 +333,9 @@ constexpr Expected<OptimalPlan, PlanError> plan_optimal(const Model& m, State st
       if (wa < lo || wa > hi || wb < lo || wb > hi) return 2;  // rounding at an interval edge
 
       const Duty drive = frame_sign > 0 ? limit : -limit;
-      const auto real = [&](std::int64_t w) { return Duty::from_q16(static_cast<std::int32_t>(hold_q16 + frame_sign * w)); };
+      const auto real = [&](std::int64_t w) {
+        return Duty::from_q16(static_cast<std::int32_t>(hold_q16 + frame_sign * w));
+      };
       if (j > 0) out.profile.push(drive, Ticks{j});
       out.profile.push(real(wa), Ticks{1});
       if (mid_reverse > 0) out.profile.push(-drive, Ticks{mid_reverse});
@@ -340,7 +350,7 @@ constexpr Expected<OptimalPlan, PlanError> plan_optimal(const Model& m, State st
       // the time spent at the goal's duty in the trailing free ticks moves the end.
       out.switch_q16 = (std::int64_t{j} << 16) + fx::div_round((wa - w2) << 16, w1 - w2);
       out.end_q16 = (std::int64_t{end} << 16) - fx::div_round((three ? w2 - wc : 0) << 16, w2) -
-                     fx::div_round((w2 - wb) << 16, w2);
+                    fx::div_round((w2 - wb) << 16, w2);
       return 0;
     };
     // Per end: the searched cell first, then the neighbour the reversal trim points to (the

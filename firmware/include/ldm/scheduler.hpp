@@ -130,8 +130,8 @@ class Scheduler {
     slot.start = start;
     slot.asap = asap;
     slot.epoch = epoch;
-    const std::uint8_t prev = ready_.exchange(static_cast<std::uint8_t>(writer_ | kFresh),
-                                              std::memory_order_acq_rel);
+    const std::uint8_t prev =
+        ready_.exchange(static_cast<std::uint8_t>(writer_ | kFresh), std::memory_order_acq_rel);
     writer_ = prev & kIndexMask;
     return true;
   }
@@ -176,12 +176,13 @@ class Scheduler {
   bool output(Duty d) {
     const bool reverse = d.q16() < 0;
     const std::uint32_t mag = static_cast<std::uint32_t>(reverse ? -d.q16() : d.q16());
-    const std::uint32_t compare = static_cast<std::uint32_t>(
-        (std::uint64_t{mag} * bridge_.period_counts() + (Duty::kOne / 2)) >> 16);
+    const std::uint32_t compare =
+        static_cast<std::uint32_t>((std::uint64_t{mag} * bridge_.period_counts() + (Duty::kOne / 2)) >> 16);
     if (!outputs_known_) {
       // First stage after the bridge was enabled: write both outputs unconditionally.
       if (bridge_.set_compare(0) != hal::Status::ok) return io_fault();
-      if (bridge_.set_direction(reverse ? hal::Direction::reverse : hal::Direction::forward) != hal::Status::ok)
+      if (bridge_.set_direction(reverse ? hal::Direction::reverse : hal::Direction::forward) !=
+          hal::Status::ok)
         return io_fault();
       compare_ = 0;
       reverse_ = reverse;
@@ -191,7 +192,8 @@ class Scheduler {
       // Compare to 0 first so the bridge never drives the old direction at the new duty.
       if (compare_ != 0 && bridge_.set_compare(0) != hal::Status::ok) return io_fault();
       compare_ = 0;
-      if (bridge_.set_direction(reverse ? hal::Direction::reverse : hal::Direction::forward) != hal::Status::ok)
+      if (bridge_.set_direction(reverse ? hal::Direction::reverse : hal::Direction::forward) !=
+          hal::Status::ok)
         return io_fault();
       reverse_ = reverse;
     }

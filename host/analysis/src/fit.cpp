@@ -165,8 +165,7 @@ std::pair<Point, double> nelder_mead(const Point& start, const Point& step, int 
   };
   for (int iter = 0; iter < max_iterations; ++iter) {
     std::array<std::size_t, 4> order{0, 1, 2, 3};
-    std::sort(order.begin(), order.end(),
-              [&](std::size_t a, std::size_t b) { return f[a] < f[b]; });
+    std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return f[a] < f[b]; });
     std::array<Point, 4> xs{};
     std::array<double, 4> fs{};
     for (std::size_t i = 0; i < 4; ++i) {

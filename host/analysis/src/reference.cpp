@@ -45,9 +45,7 @@ Decay decay(const Dynamics& dyn, double t_s) {
     const double c =
         1.0 - w / 2.0 * (1.0 - w / 12.0 * (1.0 - w / 30.0 * (1.0 - w / 56.0 * (1.0 - w / 90.0))));
     const double s =
-        t_s *
-        (1.0 -
-         w / 6.0 * (1.0 - w / 20.0 * (1.0 - w / 42.0 * (1.0 - w / 72.0 * (1.0 - w / 110.0)))));
+        t_s * (1.0 - w / 6.0 * (1.0 - w / 20.0 * (1.0 - w / 42.0 * (1.0 - w / 72.0 * (1.0 - w / 110.0)))));
     return {e * c, e * s};
   }
   if (dyn.d > 0.0) {
@@ -71,8 +69,7 @@ struct State {
 
 State propagate(const Dynamics& dyn, State s, double t_s) {
   const Decay k = decay(dyn, t_s);
-  return {k.ec * s.x + k.es * (dyn.a * s.x + s.v),
-          k.ec * s.v - k.es * (dyn.a * s.v + dyn.w2 * s.x)};
+  return {k.ec * s.x + k.es * (dyn.a * s.x + s.v), k.ec * s.v - k.es * (dyn.a * s.v + dyn.w2 * s.x)};
 }
 
 // First t > 0 (or t = 0 when already at a velocity zero and about to turn back) at which the
@@ -87,8 +84,7 @@ double first_velocity_zero_s(const Dynamics& dyn, State s) {
     const double w = dyn.d * y * y;
     if (std::abs(w) < kSeriesLimit) {
       // atan(z)/z and atanh(z)/z with z^2 = w (resp. -w): sum (-w)^k / (2k + 1).
-      return y * (1.0 -
-                  w * (1.0 / 3.0 - w * (1.0 / 5.0 - w * (1.0 / 7.0 - w * (1.0 / 9.0 - w / 11.0)))));
+      return y * (1.0 - w * (1.0 / 3.0 - w * (1.0 / 5.0 - w * (1.0 / 7.0 - w * (1.0 / 9.0 - w / 11.0)))));
     }
     if (dyn.d > 0.0) {
       const double b = std::sqrt(dyn.d);
@@ -178,8 +174,8 @@ void polish(const Normalised& p, double omega, double& t1_s, double& t2_s) {
 
 }  // namespace
 
-BangBangResult solve_bang_bang(const ModelParams& model, double duty_max, double x0_m,
-                               double v0_mps, double target_m) {
+BangBangResult solve_bang_bang(const ModelParams& model, double duty_max, double x0_m, double v0_mps,
+                               double target_m) {
   BangBangResult result;
   const double w = model.omega_rad_s;
   const double g = model.gain_m_per_duty;
@@ -205,8 +201,8 @@ BangBangResult solve_bang_bang(const ModelParams& model, double duty_max, double
   }
   const double hold = target_m / g;
   if (!(std::abs(hold) < duty_max)) {
-    result.error = "hold duty " + std::to_string(hold) + " is not strictly inside the limit " +
-                   std::to_string(duty_max);
+    result.error =
+        "hold duty " + std::to_string(hold) + " is not strictly inside the limit " + std::to_string(duty_max);
     return result;
   }
   if (x0_m == target_m && v0_mps == 0.0) {
@@ -281,8 +277,7 @@ BangBangResult solve_bang_bang(const ModelParams& model, double duty_max, double
   }
 
   const State at_switch = p.arc1(t1);
-  double t2 =
-      at_switch.v > 0.0 ? first_velocity_zero_s(dyn, {at_switch.x + reach, at_switch.v}) : 0.0;
+  double t2 = at_switch.v > 0.0 ? first_velocity_zero_s(dyn, {at_switch.x + reach, at_switch.v}) : 0.0;
   if (!std::isfinite(t2)) {
     result.error = "no one-switch solution: the second arc never stops";
     return result;

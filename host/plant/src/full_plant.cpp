@@ -41,8 +41,7 @@ constexpr double kMinStepS = 1e-15;
 // is at least as accurate as the accepted step. Illinois regula falsi, with a bisection every
 // few iterations as a guarantee; returns the bracket's far end, where the event has happened.
 template <class Rhs, class G>
-double locate_event(const Rhs& f, const G& g, const State& y0, const State& k1, double h,
-                    double g_end) {
+double locate_event(const Rhs& f, const G& g, const State& y0, const State& k1, double h, double g_end) {
   double a = 0.0;
   double ga = g(y0);
   double b = 1.0;
@@ -259,19 +258,15 @@ class FullPlant final : public Plant {
         y_[kX] = p_.stop_high_m;
         y_[kV] = 0.0;
         break;
-      case Event::breakaway:
-        break;  // the force now beats static friction; resolve_contact starts the slide
+      case Event::breakaway: break;  // the force now beats static friction; resolve_contact starts the slide
     }
   }
 
   double event_value(Event event, const State& y, const Mode& mode, double coil_v) const {
     switch (event) {
-      case Event::reversal:
-        return -mode.direction * y[kV];
-      case Event::low_stop:
-        return p_.stop_low_m - y[kX];
-      case Event::high_stop:
-        return y[kX] - p_.stop_high_m;
+      case Event::reversal: return -mode.direction * y[kV];
+      case Event::low_stop: return p_.stop_low_m - y[kX];
+      case Event::high_stop: return y[kX] - p_.stop_high_m;
       case Event::breakaway: {
         const double force_n = drive_force_n(y, coil_v);
         if (mode.contact == Contact::at_high_stop) return -force_n - p_.friction_n;
@@ -286,9 +281,9 @@ class FullPlant final : public Plant {
   State derivative(const State& y, const Mode& mode, double coil_v) const {
     const double i_a = current_a(y, coil_v);
     const double di_a_per_s =
-        instant_current_ ? 0.0
-                         : (coil_v - p_.resistance_ohm * i_a - p_.back_emf_v_s_per_m * y[kV]) /
-                               p_.inductance_h;
+        instant_current_
+            ? 0.0
+            : (coil_v - p_.resistance_ohm * i_a - p_.back_emf_v_s_per_m * y[kV]) / p_.inductance_h;
     if (mode.contact != Contact::sliding) return {0.0, 0.0, di_a_per_s};
     const double force_n = p_.force_constant_n_per_a * i_a - p_.damping_ns_per_m * y[kV] -
                            p_.stiffness_n_per_m * y[kX] - mode.direction * p_.friction_n;
@@ -334,7 +329,8 @@ class FullPlant final : public Plant {
 std::unique_ptr<Plant> make_full_plant(const PlantParams& params, const FullModelOptions& options) {
   detail::require_valid(params);
   if (!std::isfinite(options.pwm_hz) || options.pwm_hz <= 0.0) {
-    throw std::invalid_argument("full plant: pwm_hz must be > 0 Hz (got " + std::to_string(options.pwm_hz) + ")");
+    throw std::invalid_argument("full plant: pwm_hz must be > 0 Hz (got " + std::to_string(options.pwm_hz) +
+                                ")");
   }
   if (!std::isfinite(options.rel_tol) || options.rel_tol <= 0.0 || !std::isfinite(options.abs_tol_m) ||
       options.abs_tol_m <= 0.0) {

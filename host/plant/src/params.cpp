@@ -26,9 +26,7 @@ std::optional<std::string> require_non_negative(const char* name, double value, 
 
 }  // namespace
 
-double PlantParams::natural_frequency_rad_s() const {
-  return std::sqrt(stiffness_n_per_m / mass_kg);
-}
+double PlantParams::natural_frequency_rad_s() const { return std::sqrt(stiffness_n_per_m / mass_kg); }
 
 double PlantParams::damping_ratio() const {
   return damping_ns_per_m / (2.0 * std::sqrt(stiffness_n_per_m * mass_kg));
@@ -38,8 +36,8 @@ double PlantParams::gain_m_per_duty() const {
   return force_constant_n_per_a * supply_v / (resistance_ohm * stiffness_n_per_m);
 }
 
-PlantParams plant_from_dynamics(double omega_rad_s, double zeta, double gain_m_per_duty,
-                                double mass_kg, double resistance_ohm, double supply_v) {
+PlantParams plant_from_dynamics(double omega_rad_s, double zeta, double gain_m_per_duty, double mass_kg,
+                                double resistance_ohm, double supply_v) {
   PlantParams p;
   p.mass_kg = mass_kg;
   p.stiffness_n_per_m = mass_kg * omega_rad_s * omega_rad_s;
@@ -71,8 +69,8 @@ std::optional<std::string> PlantParams::validate() const {
   if (!std::isfinite(stop_low_m)) return "stop_low must be finite (got " + format_value(stop_low_m) + ")";
   if (!std::isfinite(stop_high_m)) return "stop_high must be finite (got " + format_value(stop_high_m) + ")";
   if (!(stop_low_m < stop_high_m)) {
-    return "stop_low must be < stop_high (got " + format_value(stop_low_m) + " m >= " +
-           format_value(stop_high_m) + " m)";
+    return "stop_low must be < stop_high (got " + format_value(stop_low_m) +
+           " m >= " + format_value(stop_high_m) + " m)";
   }
   return std::nullopt;
 }

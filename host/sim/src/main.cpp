@@ -48,13 +48,11 @@ int main(int argc, char** argv) {
     const cli::ParseResult parsed = cli::parse(argc, argv);
     switch (parsed.mode) {
       case cli::Mode::exit:
-        (parsed.exit_status == 0 ? std::cout : std::cerr) << parsed.text
-                                                          << (parsed.exit_status == 0 ? "" : "\n");
+        (parsed.exit_status == 0 ? std::cout : std::cerr)
+            << parsed.text << (parsed.exit_status == 0 ? "" : "\n");
         return parsed.exit_status;
-      case cli::Mode::paper:
-        return cli::run_paper(parsed.paper);
-      case cli::Mode::simulate:
-        return simulate(parsed.sim);
+      case cli::Mode::paper: return cli::run_paper(parsed.paper);
+      case cli::Mode::simulate: return simulate(parsed.sim);
     }
   } catch (const std::exception& e) {
     // The plant models throw on a numerical failure (e.g. too many events in one step).

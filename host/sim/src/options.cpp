@@ -3,7 +3,6 @@
 #include "options.hpp"
 
 #include <CLI/CLI.hpp>
-
 #include <algorithm>
 #include <charconv>
 #include <cmath>
@@ -49,8 +48,7 @@ std::optional<double> parse_number(std::string_view text) {
   if (text.empty()) return std::nullopt;
   double value = 0.0;
   const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), value);
-  if (ec != std::errc{} || end != text.data() + text.size() || !std::isfinite(value))
-    return std::nullopt;
+  if (ec != std::errc{} || end != text.data() + text.size() || !std::isfinite(value)) return std::nullopt;
   return value;
 }
 
@@ -120,15 +118,16 @@ void check_holdable(const std::string& what, double x_m, const Limits& lim) {
     fail(what + ": " + text);
   }
   if (x_m < lim.stop_low_m || x_m > lim.stop_high_m)
-    fail(what + ": " + fmt(x_m * 1e3) + " mm is outside the stroke " + fmt(lim.stop_low_m * 1e3) +
-         ".." + fmt(lim.stop_high_m * 1e3) + " mm");
+    fail(what + ": " + fmt(x_m * 1e3) + " mm is outside the stroke " + fmt(lim.stop_low_m * 1e3) + ".." +
+         fmt(lim.stop_high_m * 1e3) + " mm");
 }
 
 std::vector<StageSpec> parse_stages(const std::string& text, double tick_us, double duty_max) {
   const std::string flag = "--stages";
   if (trim(text).empty())
-    fail(flag + ": empty (expected \"D1:T1,D2:T2,...,Dn\": duty in %, duration in ms; the last "
-                "stage holds)");
+    fail(flag +
+         ": empty (expected \"D1:T1,D2:T2,...,Dn\": duty in %, duration in ms; the last "
+         "stage holds)");
   const auto parts = split_list(text);
   if (parts.size() > Profile::kCapacity)
     fail(flag + ": at most " + std::to_string(Profile::kCapacity) + " stages (got " +
@@ -144,12 +143,13 @@ std::vector<StageSpec> parse_stages(const std::string& text, double tick_us, dou
     const auto duty_pct = parse_number(duty_text);
     if (!duty_pct) fail(where + ": duty '" + std::string(duty_text) + "' is not a number (percent)");
     if (std::fabs(*duty_pct) > duty_max * 100.0 + 1e-9)
-      fail(where + ": duty " + fmt(*duty_pct) + " % is beyond the duty limit of " +
-           fmt(duty_max * 100.0) + " % (see --duty-max)");
+      fail(where + ": duty " + fmt(*duty_pct) + " % is beyond the duty limit of " + fmt(duty_max * 100.0) +
+           " % (see --duty-max)");
     StageSpec s;
     s.duty = *duty_pct / 100.0;
     if (colon == std::string_view::npos) {
-      if (!last) fail(where + " '" + std::string(item) + "' needs a duration (DUTY:MS); only the last stage holds");
+      if (!last)
+        fail(where + " '" + std::string(item) + "' needs a duration (DUTY:MS); only the last stage holds");
     } else {
       const std::string_view ms_text = item.substr(colon + 1);
       const auto ms = parse_number(ms_text);
@@ -174,8 +174,7 @@ std::vector<MoveCommand> parse_moves(const std::string& text, double tick_us, co
     const std::string_view item = trim(parts[i]);
     if (item.empty()) fail(where + " is empty in \"" + text + "\"");
     const std::size_t colon = item.find(':');
-    if (colon == std::string_view::npos)
-      fail(where + " '" + std::string(item) + "' must be T_MS:TARGET_MM");
+    if (colon == std::string_view::npos) fail(where + " '" + std::string(item) + "' must be T_MS:TARGET_MM");
     const std::string_view t_text = item.substr(0, colon);
     const std::string_view x_text = item.substr(colon + 1);
     const auto t_ms = parse_number(t_text);
@@ -196,8 +195,8 @@ std::vector<MoveCommand> parse_moves(const std::string& text, double tick_us, co
 
 ProfileKind kind_of(const std::string& name) {
   static const std::map<std::string, ProfileKind> kinds{
-      {"single", ProfileKind::single},       {"dual", ProfileKind::dual},
-      {"triple", ProfileKind::triple},       {"quadruple", ProfileKind::quadruple},
+      {"single", ProfileKind::single},   {"dual", ProfileKind::dual},
+      {"triple", ProfileKind::triple},   {"quadruple", ProfileKind::quadruple},
       {"optimal", ProfileKind::optimal},
   };
   const auto it = kinds.find(name);
@@ -255,13 +254,15 @@ SimOptions build(const Flags& f) {
   }
   c.pwm_hz = number_of("--pwm-hz", f.pwm_hz);
   // The switching model integrates every PWM edge: a bound keeps a run from taking hours.
-  if (!(c.pwm_hz > 0.0 && c.pwm_hz <= 1e6)) fail("--pwm-hz: must be in (0, 1e6] Hz (got " + fmt(c.pwm_hz) + ")");
+  if (!(c.pwm_hz > 0.0 && c.pwm_hz <= 1e6))
+    fail("--pwm-hz: must be in (0, 1e6] Hz (got " + fmt(c.pwm_hz) + ")");
 
   // The profile: a paper kind or optimal, or explicit stages.
   const bool stages_given = was_given(f, "--stages");
   double transient_s = 0.0;  // known length of the stages before the hold, for the run length
   if (stages_given) {
-    if (was_given(f, "--profile")) fail("--stages: cannot be combined with --profile (the stages are the profile)");
+    if (was_given(f, "--profile"))
+      fail("--stages: cannot be combined with --profile (the stages are the profile)");
     c.kind = ProfileKind::stages;
     s.profile_name = "stages";
     c.stages = parse_stages(f.stages, tick_us, c.duty_max);
@@ -294,7 +295,8 @@ SimOptions build(const Flags& f) {
 
   // The targets: a sequence, one target, or the rest position of the explicit stages' hold.
   if (was_given(f, "--moves")) {
-    if (was_given(f, "--target-mm")) fail("--target-mm: cannot be combined with --moves (give each target in --moves)");
+    if (was_given(f, "--target-mm"))
+      fail("--target-mm: cannot be combined with --moves (give each target in --moves)");
     if (stages_given) fail("--moves: cannot be combined with --stages");
     c.moves = parse_moves(f.moves, tick_us, lim);
   } else if (was_given(f, "--target-mm")) {
@@ -370,13 +372,14 @@ Examples:
 
 ParseResult parse(int argc, const char* const* argv) {
   Flags f;
-  CLI::App app{"Sensorless linear DC motor positioning simulator: the firmware's staged PWM duty "
-               "profiles driving the host plant model.",
-               "ldm-sim"};
+  CLI::App app{
+      "Sensorless linear DC motor positioning simulator: the firmware's staged PWM duty "
+      "profiles driving the host plant model.",
+      "ldm-sim"};
   app.set_version_flag("--version", LDM_VERSION);
   app.footer(kFooter);
-  auto add = [&](const std::string& name, std::string& into, const std::string& type,
-                 const std::string& help, const char* group) {
+  auto add = [&](const std::string& name, std::string& into, const std::string& type, const std::string& help,
+                 const char* group) {
     CLI::Option* o = app.add_option(name, into, help)->type_name(type)->group(group);
     f.given[name] = o;
     return o;
@@ -388,11 +391,11 @@ ParseResult parse(int argc, const char* const* argv) {
   for (const PlantField& field : plant_fields()) {
     if (std::string_view(field.flag).empty()) continue;
     f.plant_values.emplace_back(&field, std::string{});
-    add(field.flag, f.plant_values.back().second, field.value_name,
-        field.help, plant_group);
+    add(field.flag, f.plant_values.back().second, field.value_name, field.help, plant_group);
   }
   char duty_help[96];
-  std::snprintf(duty_help, sizeof duty_help, "duty limit in %% (default %.4g, the paper's fitted first-stage duty)",
+  std::snprintf(duty_help, sizeof duty_help,
+                "duty limit in %% (default %.4g, the paper's fitted first-stage duty)",
                 host::default_duty_max() * 100.0);
   add("--duty-max", f.duty_max_pct, "PCT", duty_help, plant_group);
   add("--tick-us", f.tick_us, "US", "scheduler tick, whole us in 20..1000 (default 100)", plant_group);
@@ -402,21 +405,26 @@ ParseResult parse(int argc, const char* const* argv) {
   const char* move_group = "Move";
   add("--from-mm", f.from_mm, "MM", "start at rest here (default 0)", move_group);
   add("--target-mm", f.target_mm, "MM", "target position", move_group);
-  add("--profile", f.profile, "single|dual|triple|quadruple|optimal", "profile kind (default optimal)", move_group);
+  add("--profile", f.profile, "single|dual|triple|quadruple|optimal", "profile kind (default optimal)",
+      move_group);
   add("--t1-ms", f.t1_ms, "MS", "first stage of dual/triple/quadruple (default 20, the paper's)", move_group);
   add("--t2-ms", f.t2_ms, "MS", "reversal stage of triple/quadruple (default 8)", move_group);
   add("--t3-ms", f.t3_ms, "MS", "second drive stage of quadruple (default 2)", move_group);
   add("--stages", f.stages, "\"D1:T1,...,Dn\"", "explicit stages: duty %:ms, the last holds", move_group);
-  add("--moves", f.moves, "\"T_MS:MM,...\"", "a sequence of targets commanded at the given times", move_group);
+  add("--moves", f.moves, "\"T_MS:MM,...\"", "a sequence of targets commanded at the given times",
+      move_group);
 
   const char* out_group = "Output";
   add("--duration-ms", f.duration_ms, "MS", "length of the run (default: see below)", out_group);
   add("--csv", f.csv, "FILE", "write every sample: t_s,x_m,v_mps,duty,current_a", out_group);
-  f.given["--json"] = app.add_flag("--json", f.json, "print one JSON object with the metrics and stages")->group(out_group);
+  f.given["--json"] =
+      app.add_flag("--json", f.json, "print one JSON object with the metrics and stages")->group(out_group);
 
   CLI::App* paper = app.add_subcommand(
-      "paper", "Reproduce the paper: Table 1 side by side, the fit, the optimal profile, Figures 8-11 as PNG");
-  paper->add_option("--out", f.out_dir, "output directory for CSVs and PNGs (default paper-out)")->type_name("DIR");
+      "paper",
+      "Reproduce the paper: Table 1 side by side, the fit, the optimal profile, Figures 8-11 as PNG");
+  paper->add_option("--out", f.out_dir, "output directory for CSVs and PNGs (default paper-out)")
+      ->type_name("DIR");
   paper->footer(
       "\nRuns the default plant with the default duty limit: Table 1 (paper vs ours, ideal model), the fit\n"
       "and its residuals, the optimal profile (ideal and full model), then CSVs, figures.json and the PNGs\n"
@@ -447,7 +455,8 @@ ParseResult parse(int argc, const char* const* argv) {
     if (paper->parsed()) {
       // The paper is reproduced on the default plant with the default limit, nothing else.
       for (const auto& [name, option] : f.given) {
-        if (option->count() > 0) fail("paper: " + name + " does not apply (paper mode runs the default plant)");
+        if (option->count() > 0)
+          fail("paper: " + name + " does not apply (paper mode runs the default plant)");
       }
       r.mode = Mode::paper;
       if (f.out_dir.empty()) fail("paper: --out: empty directory name");

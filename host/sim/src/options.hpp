@@ -12,8 +12,8 @@ namespace ldm::sim::cli {
 // A simulation run as the flags describe it.
 struct SimOptions {
   RunConfig run;
-  std::string profile_name;      // single|dual|triple|quadruple|optimal|stages
-  std::string csv_path;          // empty: no CSV
+  std::string profile_name;  // single|dual|triple|quadruple|optimal|stages
+  std::string csv_path;      // empty: no CSV
   bool json = false;
 };
 

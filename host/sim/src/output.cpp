@@ -68,7 +68,8 @@ std::optional<std::string> write_csv(const std::filesystem::path& path, std::spa
 
 nlohmann::json stages_json(const std::vector<StageSpec>& stages) {
   nlohmann::json list = nlohmann::json::array();
-  for (const StageSpec& s : stages) list.push_back({{"duty_pct", s.duty * 100.0}, {"duration_s", s.duration_s}});
+  for (const StageSpec& s : stages)
+    list.push_back({{"duty_pct", s.duty * 100.0}, {"duration_s", s.duration_s}});
   return list;
 }
 
@@ -96,7 +97,9 @@ nlohmann::json json_report(const SimOptions& options, const RunResult& result,
   j["duration_s"] = c.duration_s;
   nlohmann::json moves = nlohmann::json::array();
   for (const PlayedProfile& p : result.profiles) {
-    moves.push_back({{"t_s", p.t_s}, {"start_m", p.start_m}, {"target_m", p.target_m},
+    moves.push_back({{"t_s", p.t_s},
+                     {"start_m", p.start_m},
+                     {"target_m", p.target_m},
                      {"stages", stages_json(p.stages)}});
   }
   j["moves"] = moves;
@@ -127,13 +130,13 @@ std::string summary_text(const SimOptions& options, const RunResult& result,
   const bool full = needs_full_model(c);
   out += options.profile_name + " profile on the " + (full ? "full" : "ideal") + " model (" +
          pwm_name(c.pwm_model) + " PWM" +
-         (c.pwm_model == host::PwmModel::switching ? format(" at %g Hz", c.pwm_hz) : "") +
-         "), duty limit " + format("%.2f %%", c.duty_max * 100.0) + ", " +
-         format("%g us ticks", c.tick_s * 1e6) + ", " + format("%g ms run\n", c.duration_s * 1e3);
+         (c.pwm_model == host::PwmModel::switching ? format(" at %g Hz", c.pwm_hz) : "") + "), duty limit " +
+         format("%.2f %%", c.duty_max * 100.0) + ", " + format("%g us ticks", c.tick_s * 1e6) + ", " +
+         format("%g ms run\n", c.duration_s * 1e3);
   for (std::size_t i = 0; i < result.profiles.size(); ++i) {
     const PlayedProfile& p = result.profiles[i];
-    out += "move " + std::to_string(i + 1) + format(" at %.1f ms: ", p.t_s * 1e3) + format("%.3f", p.start_m * 1e3) + " -> " +
-           format("%.3f mm; stages:", p.target_m * 1e3);
+    out += "move " + std::to_string(i + 1) + format(" at %.1f ms: ", p.t_s * 1e3) +
+           format("%.3f", p.start_m * 1e3) + " -> " + format("%.3f mm; stages:", p.target_m * 1e3);
     for (std::size_t k = 0; k < p.stages.size(); ++k) {
       const bool hold = k + 1 == p.stages.size();
       out += format(" %+.2f %%", p.stages[k].duty * 100.0);
@@ -145,8 +148,7 @@ std::string summary_text(const SimOptions& options, const RunResult& result,
          ms_or(metrics.settling_time_s, "not settled (try a longer --duration-ms)") + ", overshoot " +
          pct_or(metrics.overshoot_pct) + ", reverse " + pct_or(metrics.reverse_pct) +
          ", steady-state error " + pct_or(metrics.steady_state_error_pct) + "\n";
-  if (!result.samples.empty())
-    out += format("final position %.4f mm\n", result.samples.back().x_m * 1e3);
+  if (!result.samples.empty()) out += format("final position %.4f mm\n", result.samples.back().x_m * 1e3);
   return out;
 }
 

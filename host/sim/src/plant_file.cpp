@@ -1,12 +1,12 @@
 // Reads ldm-sim's TOML plant file and holds the table of plant parameters shared with the flags.
 #include "plant_file.hpp"
 
+#include <toml++/toml.h>
+
 #include <array>
 #include <cmath>
 #include <cstdio>
 #include <sstream>
-
-#include <toml++/toml.h>
 
 namespace ldm::sim::cli {
 namespace {
@@ -15,19 +15,19 @@ using P = host::PlantParams;
 
 const std::array<PlantField, 11> kFields{{
     {"mass_kg", "--mass", "KG", "kg", "moving mass in kg", &P::mass_kg, Bound::positive},
-    {"damping_ns_per_m", "--damping", "NS_PER_M", "N s/m", "viscous damping in N s/m",
-     &P::damping_ns_per_m, Bound::non_negative},
-    {"stiffness_n_per_m", "--stiffness", "N_PER_M", "N/m", "spring stiffness in N/m",
-     &P::stiffness_n_per_m, Bound::positive},
+    {"damping_ns_per_m", "--damping", "NS_PER_M", "N s/m", "viscous damping in N s/m", &P::damping_ns_per_m,
+     Bound::non_negative},
+    {"stiffness_n_per_m", "--stiffness", "N_PER_M", "N/m", "spring stiffness in N/m", &P::stiffness_n_per_m,
+     Bound::positive},
     {"force_constant_n_per_a", "--force-constant", "N_PER_A", "N/A", "force constant Kf in N/A",
      &P::force_constant_n_per_a, Bound::positive},
     {"resistance_ohm", "--resistance", "OHM", "ohm", "coil resistance in ohm", &P::resistance_ohm,
      Bound::positive},
     {"supply_v", "--supply", "V", "V", "bridge supply voltage in V", &P::supply_v, Bound::positive},
-    {"inductance_h", "--inductance", "H", "H", "coil inductance in H (0 for the ideal model)", &P::inductance_h,
-     Bound::non_negative},
-    {"back_emf_v_s_per_m", "--back-emf", "V_S_PER_M", "V s/m", "back-EMF constant in V s/m (0 for the ideal model)",
-     &P::back_emf_v_s_per_m, Bound::non_negative},
+    {"inductance_h", "--inductance", "H", "H", "coil inductance in H (0 for the ideal model)",
+     &P::inductance_h, Bound::non_negative},
+    {"back_emf_v_s_per_m", "--back-emf", "V_S_PER_M", "V s/m",
+     "back-EMF constant in V s/m (0 for the ideal model)", &P::back_emf_v_s_per_m, Bound::non_negative},
     {"friction_n", "--friction", "N", "N", "Coulomb friction in N (0 for the ideal model)", &P::friction_n,
      Bound::non_negative},
     {"stop_low_m", "", "", "m", "lower end stop in m", &P::stop_low_m, Bound::finite},
@@ -61,8 +61,7 @@ std::optional<std::string> check_plant_value(const PlantField& field, double val
       return std::string("must be >= 0 ") + field.unit + " (got " + format_value(value) + ")";
     case Bound::finite:
       if (finite) return std::nullopt;
-      return std::string("must be a finite number of ") + field.unit + " (got " +
-             format_value(value) + ")";
+      return std::string("must be a finite number of ") + field.unit + " (got " + format_value(value) + ")";
   }
   return std::nullopt;
 }
@@ -101,8 +100,7 @@ std::optional<std::string> read_plant_file(const std::string& path, host::PlantP
              " (known: " + known + ")";
     }
     // Integers are accepted as numbers (supply_v = 12); booleans and strings are not.
-    if (!node.is_number())
-      return describe(node.source()) + ": plant." + field->key + " must be a number";
+    if (!node.is_number()) return describe(node.source()) + ": plant." + field->key + " must be a number";
     const double value = node.value<double>().value_or(0.0);
     if (auto bad = check_plant_value(*field, value))
       return describe(node.source()) + ": plant." + field->key + ": " + *bad;

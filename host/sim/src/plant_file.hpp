@@ -14,11 +14,11 @@ enum class Bound { positive, non_negative, finite };
 
 // One settable plant parameter. `flag` is empty for those only the file sets (the end stops).
 struct PlantField {
-  const char* key;    // TOML key in [plant], e.g. "mass_kg"
-  const char* flag;   // e.g. "--mass"
+  const char* key;         // TOML key in [plant], e.g. "mass_kg"
+  const char* flag;        // e.g. "--mass"
   const char* value_name;  // placeholder in --help, e.g. "KG"
-  const char* unit;   // for messages, e.g. "kg"
-  const char* help;   // for --help, with the unit
+  const char* unit;        // for messages, e.g. "kg"
+  const char* help;        // for --help, with the unit
   double host::PlantParams::*member;
   Bound bound;
 };

@@ -83,16 +83,16 @@ Built build_profile(const RunConfig& c, Controller<hal::FakeBridge>& ctl, double
 }  // namespace
 
 bool needs_full_model(const RunConfig& c) {
-  return c.plant.inductance_h != 0.0 || c.plant.back_emf_v_s_per_m != 0.0 ||
-         c.plant.friction_n != 0.0 || c.pwm_model == host::PwmModel::switching;
+  return c.plant.inductance_h != 0.0 || c.plant.back_emf_v_s_per_m != 0.0 || c.plant.friction_n != 0.0 ||
+         c.pwm_model == host::PwmModel::switching;
 }
 
 std::string model_spec_for(const host::PlantParams& plant, double tick_s, ModelSpec& out) {
   const double w = plant.natural_frequency_rad_s();
   // Calibrated as a step-response measurement would see the drive: with voltage PWM, the
   // back-EMF current adds Kf Ke / R to the mechanical damping.
-  const double c_eff = plant.damping_ns_per_m +
-                       plant.force_constant_n_per_a * plant.back_emf_v_s_per_m / plant.resistance_ohm;
+  const double c_eff =
+      plant.damping_ns_per_m + plant.force_constant_n_per_a * plant.back_emf_v_s_per_m / plant.resistance_ohm;
   const double zeta = c_eff / (2.0 * std::sqrt(plant.stiffness_n_per_m * plant.mass_kg));
   const double gain_nm = plant.gain_m_per_duty() * 1e9;
   const double tick_us = tick_s * 1e6;
@@ -102,10 +102,9 @@ std::string model_spec_for(const host::PlantParams& plant, double tick_s, ModelS
     return "position gain " + fmt(gain_nm * 1e-6) + " mm per full duty is outside 0.001..536 mm";
   if (!(tick_us >= 20.0 && tick_us <= 1000.0) || std::fabs(tick_us - std::round(tick_us)) > 1e-9)
     return "tick " + fmt(tick_us) + " us must be a whole number of microseconds in 20..1000";
-  out = ModelSpec{static_cast<std::uint32_t>(std::lround(w * 1e6)),
-                  static_cast<std::uint32_t>(std::lround(zeta * 1e6)),
-                  static_cast<std::int32_t>(std::lround(gain_nm)),
-                  static_cast<std::uint32_t>(std::lround(tick_us))};
+  out = ModelSpec{
+      static_cast<std::uint32_t>(std::lround(w * 1e6)), static_cast<std::uint32_t>(std::lround(zeta * 1e6)),
+      static_cast<std::int32_t>(std::lround(gain_nm)), static_cast<std::uint32_t>(std::lround(tick_us))};
   const auto model = make_model(out);
   if (!model.ok()) return to_string(model.error());
   return {};
@@ -186,8 +185,8 @@ static RunResult run_checked(const RunConfig& c) {
       PlayedProfile pp{t, mv.target_m, plant->state().x_m, {}};
       for (std::size_t i = 0; i < b.profile.size(); ++i) {
         const bool last = i + 1 == b.profile.size();
-        pp.stages.push_back(StageSpec{to_fraction(b.profile[i].duty),
-                                      last ? 0.0 : b.profile[i].length.count() * c.tick_s});
+        pp.stages.push_back(
+            StageSpec{to_fraction(b.profile[i].duty), last ? 0.0 : b.profile[i].length.count() * c.tick_s});
       }
       r.profiles.push_back(std::move(pp));
     }
@@ -195,8 +194,8 @@ static RunResult run_checked(const RunConfig& c) {
     plant->advance(c.tick_s, bridge.applied_duty());
     clock.advance();
     const host::PlantState s = plant->state();
-    r.samples.push_back(Sample{static_cast<double>(k + 1) * c.tick_s, s.x_m, s.v_mps,
-                               bridge.applied_duty(), s.current_a});
+    r.samples.push_back(
+        Sample{static_cast<double>(k + 1) * c.tick_s, s.x_m, s.v_mps, bridge.applied_duty(), s.current_a});
   }
   r.events = bridge.events();
   return r;

@@ -13,7 +13,7 @@ namespace ldm::hal {
 
 struct TraceEvent {
   std::uint32_t tick;
-  char kind;             // 'C' compare, 'D' direction (value 1 = reverse), 'E' enable, 'X' disable
+  char kind;  // 'C' compare, 'D' direction (value 1 = reverse), 'E' enable, 'X' disable
   std::uint32_t value;
 };
 

@@ -36,8 +36,8 @@ struct BangBangResult {
   std::optional<BangBang> solution;
   std::string error;
 };
-BangBangResult solve_bang_bang(const ModelParams& model, double duty_max, double x0_m,
-                               double v0_mps, double target_m);
+BangBangResult solve_bang_bang(const ModelParams& model, double duty_max, double x0_m, double v0_mps,
+                               double target_m);
 
 // One step of a staged input: the duty that applies from start_s on.
 struct DutyStep {

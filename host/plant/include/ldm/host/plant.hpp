@@ -21,8 +21,8 @@ struct PlantParams {
   double supply_v = 0.0;
   double inductance_h = 0.0;
   double back_emf_v_s_per_m = 0.0;
-  double friction_n = 0.0;          // Coulomb friction force magnitude
-  double stop_low_m = -1.0;         // hard end stops of the stroke (inelastic)
+  double friction_n = 0.0;   // Coulomb friction force magnitude
+  double stop_low_m = -1.0;  // hard end stops of the stroke (inelastic)
   double stop_high_m = 1.0;
 
   double natural_frequency_rad_s() const;  // sqrt(k / m)
@@ -39,8 +39,7 @@ PlantParams default_plant();
 // per unit duty) on a coil of the given mass, resistance and supply, which the ideal model's
 // response does not depend on. Inductance, back-EMF and friction are 0.
 PlantParams plant_from_dynamics(double omega_rad_s, double zeta, double gain_m_per_duty,
-                                double mass_kg = 0.010, double resistance_ohm = 3.6,
-                                double supply_v = 12.0);
+                                double mass_kg = 0.010, double resistance_ohm = 3.6, double supply_v = 12.0);
 // The paper's "highest possible" first-stage duty, fitted together with the default plant.
 double default_duty_max();
 
@@ -71,8 +70,8 @@ std::unique_ptr<Plant> make_ideal_plant(const PlantParams& params);
 
 struct FullModelOptions {
   PwmModel pwm_model = PwmModel::averaged;
-  double pwm_hz = 20000.0;   // switching frequency; PWM periods are aligned to t = 0
-  double rel_tol = 1e-8;     // error control of the adaptive integrator
+  double pwm_hz = 20000.0;  // switching frequency; PWM periods are aligned to t = 0
+  double rel_tol = 1e-8;    // error control of the adaptive integrator
   double abs_tol_m = 1e-12;
 };
 

@@ -28,16 +28,16 @@ struct MoveCommand {
 
 struct RunConfig {
   host::PlantParams plant = host::default_plant();
-  double duty_max = 1.0;          // the duty limit, (0, 1]
+  double duty_max = 1.0;  // the duty limit, (0, 1]
   double tick_s = 100e-6;
   host::PwmModel pwm_model = host::PwmModel::averaged;
   double pwm_hz = 20000.0;
   std::uint32_t pwm_counts = 65535;  // compare value of 100 % duty in the fake bridge
-  double from_m = 0.0;            // start at rest here (held by its hold duty before t = 0)
+  double from_m = 0.0;               // start at rest here (held by its hold duty before t = 0)
   ProfileKind kind = ProfileKind::optimal;
   double t1_s = 0.0, t2_s = 0.0, t3_s = 0.0;  // timings of the paper's kinds
-  std::vector<StageSpec> stages;  // for ProfileKind::stages
-  std::vector<MoveCommand> moves; // at least one
+  std::vector<StageSpec> stages;              // for ProfileKind::stages
+  std::vector<MoveCommand> moves;             // at least one
   double duration_s = 0.2;
 };
 
@@ -52,21 +52,22 @@ struct Sample {
 struct PlayedProfile {
   double t_s = 0.0;
   double target_m = 0.0;
-  double start_m = 0.0;           // plant position when the command arrived
+  double start_m = 0.0;  // plant position when the command arrived
   std::vector<StageSpec> stages;
 };
 
 struct RunResult {
-  std::vector<Sample> samples;    // t = 0 and the end of every tick
+  std::vector<Sample> samples;  // t = 0 and the end of every tick
   std::vector<hal::BridgeEvent> events;
   std::vector<PlayedProfile> profiles;
-  std::string error;              // empty on success; else one line naming the problem
+  std::string error;  // empty on success; else one line naming the problem
   bool ok() const { return error.empty(); }
 };
 
 // The firmware's calibration of a host plant for a tick: w, zeta and gain rounded to the
 // fixed-point units; zeta includes the back-EMF damping Kf Ke / R, as a step-response
-// calibration of the real drive would measure it. Returns an empty string, or the reason the plant is outside the range.
+// calibration of the real drive would measure it. Returns an empty string, or the reason the plant is outside
+// the range.
 std::string model_spec_for(const host::PlantParams& plant, double tick_s, ModelSpec& out);
 
 RunResult run(const RunConfig& config);

@@ -35,8 +35,8 @@ class Iwdg {
     while (pr < 6 && std::uint64_t{LsiHz} * TimeoutMs / (1000u * (4u << pr)) > 0x1000) ++pr;
     return pr;
   }();
-  static constexpr std::uint32_t kReload = static_cast<std::uint32_t>(
-      std::uint64_t{LsiHz} * TimeoutMs / (1000u * (4u << kPrescalerCode)) - 1);
+  static constexpr std::uint32_t kReload =
+      static_cast<std::uint32_t>(std::uint64_t{LsiHz} * TimeoutMs / (1000u * (4u << kPrescalerCode)) - 1);
   static_assert(kReload >= 1 && kReload <= 0xFFF, "timeout outside what the IWDG can count");
   // Bounded wait on the PR/RLR update flags (a few LSI periods on hardware; QEMU reads 0).
   static constexpr std::uint32_t kUpdateWaitLoops = 100'000;

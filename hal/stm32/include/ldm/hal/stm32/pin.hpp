@@ -8,7 +8,8 @@ namespace ldm::hal::stm32 {
 
 template <class P>
 concept OutputPin = requires(bool high) {
-  { P::write(high) } noexcept -> std::same_as<void>;
+  { P::write(high) }
+  noexcept->std::same_as<void>;
 };
 
 // A pin that is not wired (e.g. a driver without an enable input). Writes go nowhere.

@@ -52,7 +52,7 @@ inline constexpr std::uint32_t SR_UIF = 1u << 0;
 inline constexpr std::uint32_t EGR_UG = 1u << 0;
 
 // CCMR1/CCMR2 hold two channels each, 8 bits per channel (output compare mode).
-inline constexpr std::uint32_t CCMR_OCxPE = 1u << 3;        // preload: CCR changes at update
+inline constexpr std::uint32_t CCMR_OCxPE = 1u << 3;          // preload: CCR changes at update
 inline constexpr std::uint32_t CCMR_OCxM_PWM1 = 0b110u << 4;  // active while CNT < CCR
 inline constexpr std::uint32_t CCMR_OCxM_MASK = 0b111u << 4;
 inline constexpr std::uint32_t CCMR_CCxS_MASK = 0b11u << 0;  // 00: channel is an output
