@@ -1,5 +1,15 @@
-# Runs the trace image under QEMU and ldm-trace-host with the image's PWM period, and fails
-# unless the two print the same lines. cmake -DHOST= -DRUNNER= -DMACHINE= -DIMAGE= -P this file
+# Runs the trace image under QEMU and ldm-trace-host (rebuilt first) with the image's PWM period,
+# and fails unless the two print the same lines. cmake -DHOST= -DRUNNER= -DMACHINE= -DIMAGE= -P this file
+# Bring the host program up to date first, so the comparison never uses a stale build.
+get_filename_component(host_bin_dir "${HOST}" DIRECTORY)
+get_filename_component(host_build_dir "${host_bin_dir}" DIRECTORY)
+if(EXISTS "${host_build_dir}/CMakeCache.txt")
+  execute_process(COMMAND "${CMAKE_COMMAND}" --build "${host_build_dir}" --target ldm-trace-host
+                  OUTPUT_QUIET RESULT_VARIABLE build_rc)
+  if(NOT build_rc EQUAL 0)
+    message(FATAL_ERROR "could not build ldm-trace-host in ${host_build_dir}")
+  endif()
+endif()
 if(NOT EXISTS "${HOST}")
   message(FATAL_ERROR "host trace program not found at ${HOST}: build the host first "
                       "(cmake --preset default && cmake --build --preset default; scripts/test.sh does)")
