@@ -228,8 +228,7 @@ constexpr Expected<OptimalPlan, PlanError> plan_optimal(const Model& m, State st
     const std::uint32_t n2_hi = braking_ticks(m.step(p, eq1, 0));
     if (std::uint64_t{n1} + n2_hi + 16 > Model::kMaxArcTicks) return R::failure(PlanError::move_too_long);
 
-    // Trim: the reversal tick j and the last tick N-1 carry free duties; the end state is affine
-    // in them. Try the cells around the search result, shortest end first.
+    // Trim. gamma: the response to one tick of full duty, scaled to about 2^28.
     const std::int64_t gx = m.gamma_x_q12();
     const std::int64_t gy = m.gamma_y_q12();
     const unsigned gbits = fx::bit_length(
@@ -254,10 +253,15 @@ constexpr Expected<OptimalPlan, PlanError> plan_optimal(const Model& m, State st
     // after it (at the goal's duty) does not depend on the end, so it is computed once per cell.
     constexpr std::int32_t kCellOffsets[] = {0, -1, 1};
     State after_reversal[3]{};
-    for (int c = 0; c < 3; ++c) {
-      const std::int64_t jj = std::int64_t{n1} + kCellOffsets[c];
-      if (jj >= 0) after_reversal[c] = m.step(m.advance(f0, eq1, static_cast<std::uint32_t>(jj)), 0, 0);
-    }
+    bool have_reversal[3]{};
+    const auto reversal_state = [&](int c) -> const State& {
+      if (!have_reversal[c]) {
+        const auto j = static_cast<std::uint32_t>(std::int64_t{n1} + kCellOffsets[c]);
+        after_reversal[c] = m.step(m.advance(f0, eq1, j), 0, 0);
+        have_reversal[c] = true;
+      }
+      return after_reversal[c];
+    };
     const State mc = m.step(gamma, 0, 0);  // response to the second-last tick (when free)
     // Tries one end tick: true, with `out` filled, when some cell admits trims within the limit.
     // Tries the reversal in cell c (tick n1 + kCellOffsets[c]) for one end tick. Returns 0 with
@@ -271,7 +275,7 @@ constexpr Expected<OptimalPlan, PlanError> plan_optimal(const Model& m, State st
       const bool three = j + 3 <= end;
       const std::uint32_t mid_reverse = end - j - (three ? 3 : 2);  // full-reverse ticks
       // End state with the free ticks at the goal's duty, and the response to each.
-      State z = m.advance(after_reversal[c], eq2, mid_reverse);
+      State z = m.advance(reversal_state(c), eq2, mid_reverse);
       if (three) z = m.step(z, 0, 0);
       const State e0 = m.step(z, 0, 0);
       const State ma = m.advance(gamma, 0, end - 1 - j);
