@@ -3,8 +3,10 @@
 #pragma once
 
 #include <array>
+#include <cstddef>
 #include <cstdint>
 
+#include "ldm/app.hpp"
 #include "ldm/command.hpp"
 #include "ldm/model.hpp"
 
@@ -25,5 +27,47 @@ inline constexpr std::array<TimedCommand, 7> kSequence{{
     {1800, {CommandKind::clear_fault, {}}},
     {1900, {CommandKind::move, PositionNm{5'000'000}}},  // moves again after clearing
 }};
+
+// The trace's last line, written the same way by the host program and the images (no printf
+// on the MCU): "status state S fault F target T estimate E plans P rejected R stale N overflow O".
+// `out` needs 160 chars; returns the length.
+inline std::size_t format_status(const Status& st, bool overflowed, char* out) {
+  std::size_t n = 0;
+  const auto put_text = [&](const char* t) {
+    while (*t != '\0') out[n++] = *t++;
+  };
+  const auto put_u32 = [&](std::uint32_t v) {
+    char digits[10];
+    std::size_t k = 0;
+    do {
+      digits[k++] = static_cast<char>('0' + v % 10);
+      v /= 10;
+    } while (v != 0);
+    while (k != 0) out[n++] = digits[--k];
+  };
+  const auto put_i32 = [&](std::int32_t v) {
+    if (v < 0) out[n++] = '-';
+    put_u32(v < 0 ? static_cast<std::uint32_t>(-(v + 1)) + 1u : static_cast<std::uint32_t>(v));
+  };
+  put_text("status state ");
+  put_u32(static_cast<std::uint32_t>(st.state));
+  put_text(" fault ");
+  put_u32(static_cast<std::uint32_t>(st.fault));
+  put_text(" target ");
+  put_i32(st.target.nm());
+  put_text(" estimate ");
+  put_i32(st.estimate.nm());
+  put_text(" plans ");
+  put_u32(st.plans);
+  put_text(" rejected ");
+  put_u32(st.rejected);
+  put_text(" stale ");
+  put_u32(st.stale);
+  put_text(" overflow ");
+  put_u32(overflowed ? 1u : 0u);
+  out[n++] = '\n';
+  out[n] = '\0';
+  return n;
+}
 
 }  // namespace ldm::trace

@@ -62,9 +62,8 @@ int main(int argc, char** argv) {
     hal::format_event(bridge[i], line);
     std::fputs(line, stdout);
   }
-  const Status st = app.status();
-  std::printf("status state %u fault %u target %d estimate %d plans %u rejected %u stale %u overflow %u\n",
-              static_cast<unsigned>(st.state), static_cast<unsigned>(st.fault), st.target.nm(),
-              st.estimate.nm(), st.plans, st.rejected, st.stale, bridge.overflowed() ? 1u : 0u);
+  char status[160];
+  trace::format_status(app.status(), bridge.overflowed(), status);
+  std::fputs(status, stdout);
   return 0;
 }

@@ -26,11 +26,6 @@ void on_tick() noexcept {
   g_tick = t + 1;
 }
 
-void print_u(const char* label, std::uint32_t v) {
-  sh::write(label);
-  sh::write_dec(v);
-}
-
 }  // namespace
 
 int main() {
@@ -58,17 +53,8 @@ int main() {
     hal::format_event(bridge[i], line);
     sh::write(line);
   }
-  const Status st = app.status();
-  print_u("status state ", static_cast<std::uint32_t>(st.state));
-  print_u(" fault ", static_cast<std::uint32_t>(st.fault));
-  sh::write(" target ");
-  sh::write_signed(st.target.nm());
-  sh::write(" estimate ");
-  sh::write_signed(st.estimate.nm());
-  print_u(" plans ", st.plans);
-  print_u(" rejected ", st.rejected);
-  print_u(" stale ", st.stale);
-  print_u(" overflow ", bridge.overflowed() ? 1u : 0u);
-  sh::write("\n");
+  char status[160];
+  trace::format_status(app.status(), bridge.overflowed(), status);
+  sh::write(status);
   sh::exit(0);
 }

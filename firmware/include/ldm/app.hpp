@@ -46,9 +46,10 @@ class App {
 
   // Commands in; any one context (CAN interrupt, sequence player).
   CommandQueue<QueueSize>& commands() { return queue_; }
-  // Plays the built-in sequence: call from the tick, before on_tick().
+  // Plays the built-in sequence: call from the tick, before on_tick(). Entries are in tick order;
+  // one whose tick has passed (a late start) is queued at once.
   void play_sequence(std::span<const TimedCommand> seq) {
-    while (seq_next_ < seq.size() && seq[seq_next_].tick == tick_) queue_.push(seq[seq_next_++].command);
+    while (seq_next_ < seq.size() && seq[seq_next_].tick <= tick_) queue_.push(seq[seq_next_++].command);
   }
 
   // Tick ISR: at most one command, then one scheduler + estimator tick. Fault and clear act
