@@ -1,6 +1,7 @@
 # HAL capability concepts and the host fake backend.
 add_library(ldm_hal INTERFACE)
 target_include_directories(ldm_hal INTERFACE ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_link_libraries(ldm_hal INTERFACE ldm_units)  # the concepts speak in units, nothing above
 
 add_library(ldm_hal_fake INTERFACE)
 target_include_directories(ldm_hal_fake INTERFACE ${CMAKE_CURRENT_SOURCE_DIR}/fake/include)
@@ -10,7 +11,7 @@ if(CMAKE_CROSSCOMPILING)
   # STM32 register-level backends (F1, F2, F4) and Cortex-M helpers: bare-metal builds only.
   add_library(ldm_hal_stm32 INTERFACE)
   target_include_directories(ldm_hal_stm32 INTERFACE ${CMAKE_CURRENT_SOURCE_DIR}/stm32/include)
-  target_link_libraries(ldm_hal_stm32 INTERFACE ldm_hal ldm_firmware)
+  target_link_libraries(ldm_hal_stm32 INTERFACE ldm_hal)
 
   add_library(ldm_hal_cortexm INTERFACE)
   target_include_directories(ldm_hal_cortexm INTERFACE ${CMAKE_CURRENT_SOURCE_DIR}/cortexm/include)
