@@ -113,13 +113,19 @@ std::string model_spec_for(const host::PlantParams& plant, double tick_s, ModelS
 static RunResult run_checked(const RunConfig& c);
 
 RunResult run(const RunConfig& c) {
-  // The host plant reports bad arguments (a start outside the end stops, say) by exception;
-  // the simulator turns them into its one-line error.
+  // The host plant reports bad arguments (a start outside the end stops, say) as
+  // std::invalid_argument, and a breakdown of its integration (or of memory) otherwise; the
+  // simulator turns both into its one-line error, telling the two apart.
   try {
     return run_checked(c);
+  } catch (const std::invalid_argument& e) {
+    RunResult r;
+    r.error = e.what();
+    return r;
   } catch (const std::exception& e) {
     RunResult r;
     r.error = e.what();
+    r.runtime_failure = true;
     return r;
   }
 }

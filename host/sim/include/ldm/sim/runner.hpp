@@ -61,6 +61,9 @@ struct RunResult {
   std::vector<hal::BridgeEvent> events;
   std::vector<PlayedProfile> profiles;
   std::string error;  // empty on success; else one line naming the problem
+  // With an error: true when the run broke down (a numerical failure of the plant model, out
+  // of memory), false when the input asked for what cannot be done (exit status 1 vs 2).
+  bool runtime_failure = false;
   bool ok() const { return error.empty(); }
 };
 
