@@ -1,8 +1,9 @@
 // Google Benchmark figures for the firmware core on the host: the time-optimal generator
-// (short and long moves, a moving start) and one scheduler + estimator tick.
+// (short and long moves, a moving start) and one application tick (scheduler + estimator).
 #include <benchmark/benchmark.h>
 
-#include "ldm/controller.hpp"
+#include "ldm/app.hpp"
+#include "ldm/hal/lock.hpp"
 #include "ldm/planner.hpp"
 
 namespace {
@@ -60,15 +61,31 @@ struct NullBridge {
   std::uint32_t last = 0;
 };
 
-void BM_ControllerTick(benchmark::State& state) {
+struct NullDog {
+  void start() noexcept {}
+  void feed() noexcept {}
+};
+
+// The application's tick while a move plays (no command that tick): what the interrupt runs.
+void BM_AppTick(benchmark::State& state) {
   const Model m = model(50'000'000, 700'000);
   NullBridge bridge;
-  Controller<NullBridge> ctl{bridge, m, Duty::full()};
-  (void)ctl.move_to(PositionNm{10'000'000});
+  NullDog dog;
+  hal::SpinLock lock;
+  App<NullBridge, NullDog, hal::SpinLock> app{bridge, dog, lock, m, AppConfig{}};
+  app.start();
+  Command c;
+  c.target = PositionNm{10'000'000};
+  (void)app.submit(c);
+  for (int i = 0; i < 8; ++i) {
+    app.on_tick();
+    app.poll();
+  }
   for (auto _ : state) {
-    benchmark::DoNotOptimize(ctl.on_tick());
+    app.on_tick();
+    benchmark::ClobberMemory();
   }
 }
-BENCHMARK(BM_ControllerTick);
+BENCHMARK(BM_AppTick);
 
 }  // namespace

@@ -2,11 +2,12 @@
 # ldm_board_<board> library for images, and any board-only images.
 add_subdirectory(${LDM_BOARD})
 
-# The firmware application for the board (boards/common/app_main.cpp); the bluepill's is held
-# to the budgets: flash <= 16 KiB, static RAM (data + bss) <= 4 KiB.
+# The firmware application for the board (boards/common/app_main.cpp); the bluepill's images are
+# held to the budgets: flash <= 16 KiB, static RAM (data + bss) <= 4 KiB.
 if(LDM_BOARD STREQUAL "bluepill-f103")
-  ldm_add_image(ldm-app-${LDM_BOARD} BOARD ${LDM_BOARD} SOURCES common/app_main.cpp
-    MAX_FLASH 16384 MAX_RAM 4096)
-else()
-  ldm_add_image(ldm-app-${LDM_BOARD} BOARD ${LDM_BOARD} SOURCES common/app_main.cpp)
+  set(budget MAX_FLASH 16384 MAX_RAM 4096)
 endif()
+ldm_add_image(ldm-app-${LDM_BOARD} BOARD ${LDM_BOARD} SOURCES common/app_main.cpp ${budget})
+# The same application playing a built-in demo sequence (a bench check without a host).
+ldm_add_image(ldm-demo-${LDM_BOARD} BOARD ${LDM_BOARD} SOURCES common/app_main.cpp ${budget})
+target_compile_definitions(ldm-demo-${LDM_BOARD} PRIVATE LDM_DEMO_SEQUENCE=1)

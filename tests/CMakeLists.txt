@@ -10,6 +10,11 @@ function(ldm_add_test name)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
 endfunction()
 
+if(LDM_SANITIZE_THREAD)
+  # ThreadSanitizer is for what two contexts share: only those tests exist in that build.
+  ldm_add_test(test_concurrency SOURCES firmware/test_concurrency.cpp LIBS ldm_firmware ldm_hal_fake)
+  return()
+endif()
 add_subdirectory(firmware)
 add_subdirectory(host)
 add_subdirectory(sim)

@@ -17,6 +17,9 @@ inline constexpr std::uint32_t kHseHz = 8'000'000;
 inline constexpr std::uint32_t kCoreHz = 72'000'000;  // HSE x 9; HSI (8 MHz) if init_clocks fails
 inline constexpr std::uint32_t kPwmHz = 20'000;
 inline constexpr std::uint32_t kTickHz = 10'000;
+// The driver's wake-up after its enable (sleep) pin goes high before it drives: DRV8876 nSLEEP
+// t_wake is about 1 ms; a move from idle enables the bridge this long before its first stage.
+inline constexpr std::uint32_t kDriverWakeUs = 1'000;
 
 // TIM1 sits on APB2, which runs undivided at 72 MHz, so the timer counts at 72 MHz.
 inline constexpr std::uint32_t kPwmTimerHz = 72'000'000;

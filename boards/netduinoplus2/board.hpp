@@ -19,6 +19,9 @@ inline constexpr std::uint32_t kHseHz = 25'000'000;
 inline constexpr std::uint32_t kCoreHz = 168'000'000;
 inline constexpr std::uint32_t kPwmHz = 20'000;
 inline constexpr std::uint32_t kTickHz = 10'000;
+// The driver's wake-up after its enable (sleep) pin goes high before it drives: DRV8876 nSLEEP
+// t_wake is about 1 ms; a move from idle enables the bridge this long before its first stage.
+inline constexpr std::uint32_t kDriverWakeUs = 1'000;
 
 // TIM3 sits on APB1 (42 MHz = HCLK / 4); with APB1 divided, timers run at twice that.
 inline constexpr std::uint32_t kPwmTimerHz = 84'000'000;

@@ -6,30 +6,45 @@
 #include <cstddef>
 #include <cstdint>
 
+#include "default_calibration.hpp"
 #include "ldm/app.hpp"
 #include "ldm/command.hpp"
 #include "ldm/model.hpp"
 
 namespace ldm::trace {
 
-// The default plant (w 41.27 rad/s, zeta 0.79 plus its back-EMF damping, 15 % -> 10 mm).
-inline constexpr ModelSpec kModel{41'265'760, 803'000, 66'666'667, 100};
-inline constexpr std::int32_t kLimitQ16 = 37'990;  // 57.97 %
+// The images' calibration of the default plant (w 41.27 rad/s, zeta 0.79 plus its back-EMF
+// damping, 15 % -> 10 mm), 100 us ticks, and its duty limit (57.97 %).
+inline constexpr ModelSpec kModel = board::default_model(100);
+inline constexpr std::int32_t kLimitQ16 = board::kDefaultLimitQ16;
 inline constexpr std::uint32_t kLeadTicks = 4;
+inline constexpr std::uint32_t kWakeTicks = 10;  // a driver with a sleep pin: 1 ms
+inline constexpr AppConfig kConfig{Duty::from_q16(kLimitQ16), Ticks{kLeadTicks}, Ticks{kWakeTicks}};
 inline constexpr std::uint32_t kRunTicks = 2600;
 
+constexpr Command move_to(std::int32_t nm) {
+  Command c;
+  c.target = PositionNm{nm};
+  return c;
+}
+constexpr Command command(CommandKind k) {
+  Command c;
+  c.kind = k;
+  return c;
+}
+
 inline constexpr std::array<TimedCommand, 7> kSequence{{
-    {10, {CommandKind::move, PositionNm{10'000'000}}},    // up
-    {500, {CommandKind::move, PositionNm{2'000'000}}},    // down
-    {1000, {CommandKind::move, PositionNm{12'000'000}}},  // up again...
-    {1120, {CommandKind::move, PositionNm{-4'000'000}}},  // ...retargeted mid-move, past the start
-    {1700, {CommandKind::fault, {}}},                     // fault: bridge off, latched
-    {1800, {CommandKind::clear_fault, {}}},
-    {1900, {CommandKind::move, PositionNm{5'000'000}}},  // moves again after clearing
+    {10, move_to(10'000'000)},            // up, from idle: the driver wakes first
+    {500, move_to(2'000'000)},            // down
+    {1000, move_to(12'000'000)},          // up again...
+    {1120, move_to(-4'000'000)},          // ...retargeted mid-move, past the start
+    {1700, command(CommandKind::estop)},  // bridge off, latched
+    {1800, command(CommandKind::clear_fault)},
+    {1900, move_to(5'000'000)},  // moves again after clearing (from idle: wakes again)
 }};
 
 // The trace's last line, written the same way by the host program and the images (no printf
-// on the MCU): "status state S fault F target T estimate E plans P rejected R stale N overflow O".
+// on the MCU): "status state S fault F target T estimate E plans P rejected R late L outdated D overflow O".
 // `out` needs 160 chars; returns the length.
 inline std::size_t format_status(const Status& st, bool overflowed, char* out) {
   std::size_t n = 0;
@@ -61,8 +76,10 @@ inline std::size_t format_status(const Status& st, bool overflowed, char* out) {
   put_u32(st.plans);
   put_text(" rejected ");
   put_u32(st.rejected);
-  put_text(" stale ");
-  put_u32(st.stale);
+  put_text(" late ");
+  put_u32(st.late);
+  put_text(" outdated ");
+  put_u32(st.outdated);
   put_text(" overflow ");
   put_u32(overflowed ? 1u : 0u);
   out[n++] = '\n';

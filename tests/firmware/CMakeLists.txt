@@ -5,8 +5,19 @@ ldm_add_test(test_firmware
   LIBS ldm_firmware ldm_hal_fake)
 
 ldm_add_test(test_planner
-  SOURCES test_planner.cpp test_app.cpp
+  SOURCES test_planner.cpp
   LIBS ldm_firmware ldm_hal_fake ldm_plant ldm_analysis)
+
+# The application against the exact host plant: commands, plans, faults, refusals.
+ldm_add_test(test_app
+  SOURCES test_app.cpp
+  LIBS ldm_firmware ldm_hal_fake ldm_plant)
+
+# What two contexts share (mailboxes, rings, the fault latch, the application's tick and
+# planning): stress tests on real threads, also built under ThreadSanitizer (the tsan preset).
+ldm_add_test(test_concurrency
+  SOURCES test_concurrency.cpp
+  LIBS ldm_firmware ldm_hal_fake)
 
 # Integer-only guarantee: -mgeneral-regs-only makes any use of float or double a compile error.
 add_library(firmware_freestanding_check OBJECT freestanding_check.cpp)
@@ -17,5 +28,5 @@ add_dependencies(test_firmware firmware_freestanding_check)
 
 # The host half of the trace comparison: the fixed sequence through the fake bridge.
 add_executable(ldm-trace-host trace_host.cpp)
-target_include_directories(ldm-trace-host PRIVATE ${PROJECT_SOURCE_DIR}/tests/common)
+target_include_directories(ldm-trace-host PRIVATE ${PROJECT_SOURCE_DIR}/tests/common ${PROJECT_SOURCE_DIR}/boards/common)
 target_link_libraries(ldm-trace-host PRIVATE ldm_firmware ldm_hal_fake)

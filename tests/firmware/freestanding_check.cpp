@@ -1,8 +1,6 @@
 // Compiled with -ffreestanding -fno-exceptions -fno-rtti -mgeneral-regs-only: proves the core
-// (generator, scheduler, estimator, controller, application) needs no floating point, exceptions
-// or RTTI.
+// (generator, scheduler, estimator, application) needs no floating point, exceptions or RTTI.
 #include "ldm/app.hpp"
-#include "ldm/controller.hpp"
 #include "ldm/planner.hpp"
 
 namespace {
@@ -21,22 +19,22 @@ struct NullDog {
 };
 
 NullBridge bridge;
-NullBridge app_bridge;
 NullDog dog;
+ldm::hal::SpinLock lock;
 const ldm::Model model = ldm::make_model(ldm::ModelSpec{50'000'000, 700'000, 66'666'667, 100}).value();
-ldm::Controller<NullBridge> controller{bridge, model, ldm::Duty::full()};
-ldm::App<NullBridge, NullDog> app{app_bridge, dog, model, ldm::Duty::full()};
+ldm::App<NullBridge, NullDog, ldm::hal::SpinLock> app{bridge, dog, lock, model, ldm::AppConfig{}};
 
 }  // namespace
 
-extern "C" void ldm_check_tick() { controller.on_tick(); }
-extern "C" int ldm_check_move(int target_nm) {
-  return controller.move_to(ldm::PositionNm{target_nm}).ok() ? 1 : 0;
-}
 extern "C" void ldm_check_app_tick() {
   app.on_tick();
   app.poll();
 }
 extern "C" int ldm_check_app_move(int target_nm) {
-  return app.commands().push({ldm::CommandKind::move, ldm::PositionNm{target_nm}}) ? 1 : 0;
+  ldm::Command c;
+  c.target = ldm::PositionNm{target_nm};
+  return app.submit(c) == ldm::Reject::none ? 1 : 0;
+}
+extern "C" int ldm_check_plan(int target_nm) {
+  return ldm::plan_optimal(model, ldm::State{}, ldm::PositionNm{target_nm}, ldm::Duty::full()).ok() ? 1 : 0;
 }

@@ -2,11 +2,10 @@
 // writes, clamping, swaps at tick boundaries, the lock-free mailbox, and the fault latch.
 #include <gtest/gtest.h>
 
-#include <atomic>
-#include <thread>
 #include <vector>
 
 #include "ldm/hal/fake_bridge.hpp"
+#include "ldm/hal/lock.hpp"
 #include "ldm/scheduler.hpp"
 
 namespace {
@@ -18,8 +17,13 @@ using Kind = hal::BridgeEvent::Kind;
 struct Rig {
   hal::FakeClock clock;
   hal::FakeBridge bridge{clock, 1000};
-  Scheduler<hal::FakeBridge> sched;
-  explicit Rig(Duty limit = Duty::full()) : sched{bridge, limit} {}
+  hal::SpinLock lock;
+  Scheduler<hal::FakeBridge, hal::SpinLock> sched;
+  explicit Rig(Duty limit = Duty::full(), Ticks wake = Ticks{0}) : sched{bridge, lock, limit, wake} {}
+  // Submits to start at the next tick (or `in` ticks later), predicted along what plays now.
+  bool submit(const Profile& p, std::uint32_t in = 0) {
+    return sched.submit(p, sched.next_tick() + Ticks{in}, sched.basis());
+  }
   // Runs n ticks, returning the duty (q16) of each.
   std::vector<std::int32_t> run(int n) {
     std::vector<std::int32_t> out;
@@ -51,14 +55,15 @@ TEST(Scheduler, PowersOnWithTheBridgeOffAndStaysIdle) {
 
 TEST(Scheduler, PlaysEachStageForExactlyItsTicksAndHoldsTheLast) {
   Rig r;
-  ASSERT_TRUE(r.sched.submit(three_stage(), r.sched.next_tick()));
+  ASSERT_TRUE(r.submit(three_stage()));
   const std::int32_t a = Duty::from_centi_pct(5000).q16();
   const std::int32_t b = Duty::from_centi_pct(-2500).q16();
   const std::int32_t c = Duty::from_centi_pct(1000).q16();
   EXPECT_EQ(r.run(8), (std::vector<std::int32_t>{a, a, a, b, b, c, c, c}));
   // Outputs change only at stage boundaries; the direction flips with the compare at 0 first.
-  const std::vector<BridgeEvent> want{{TickStamp{0}, Kind::disable, 0},   {TickStamp{0}, Kind::enable, 1},
-                                      {TickStamp{0}, Kind::compare, 0},   {TickStamp{0}, Kind::direction, 0},
+  // Enabling writes compare 0 first (while still off), so the bridge never drives an old duty.
+  const std::vector<BridgeEvent> want{{TickStamp{0}, Kind::disable, 0},   {TickStamp{0}, Kind::compare, 0},
+                                      {TickStamp{0}, Kind::enable, 1},    {TickStamp{0}, Kind::direction, 0},
                                       {TickStamp{0}, Kind::compare, 500}, {TickStamp{3}, Kind::compare, 0},
                                       {TickStamp{3}, Kind::direction, 1}, {TickStamp{3}, Kind::compare, 250},
                                       {TickStamp{5}, Kind::compare, 0},   {TickStamp{5}, Kind::direction, 0},
@@ -73,7 +78,7 @@ TEST(Scheduler, ClampsEveryDutyToTheLimit) {
   p.push(Duty::full(), Ticks{1});
   p.push(-Duty::full(), Ticks{1});
   p.push(Duty::from_centi_pct(3000), Ticks{0});
-  r.sched.submit(p, r.sched.next_tick());
+  r.submit(p);
   const std::int32_t lim = Duty::from_centi_pct(4000).q16();
   EXPECT_EQ(r.run(3), (std::vector<std::int32_t>{lim, -lim, Duty::from_centi_pct(3000).q16()}));
   EXPECT_EQ(r.bridge.compare(), 300u);
@@ -81,9 +86,9 @@ TEST(Scheduler, ClampsEveryDutyToTheLimit) {
 
 TEST(Scheduler, SwapsOnlyAtTheRequestedTickBoundary) {
   Rig r;
-  r.sched.submit(single_stage(Duty::from_centi_pct(1000)), r.sched.next_tick());
+  r.submit(single_stage(Duty::from_centi_pct(1000)));
   r.run(2);
-  r.sched.submit(single_stage(Duty::from_centi_pct(2000)), r.sched.next_tick() + Ticks{3});
+  r.submit(single_stage(Duty::from_centi_pct(2000)), 3);
   const std::int32_t a = Duty::from_centi_pct(1000).q16();
   const std::int32_t b = Duty::from_centi_pct(2000).q16();
   EXPECT_EQ(r.run(5), (std::vector<std::int32_t>{a, a, a, b, b}));
@@ -91,39 +96,40 @@ TEST(Scheduler, SwapsOnlyAtTheRequestedTickBoundary) {
 
 TEST(Scheduler, LatestSubmissionWinsAndStaleOnesAreDropped) {
   Rig r;
-  r.sched.submit(single_stage(Duty::from_centi_pct(1000)), r.sched.next_tick());
-  r.sched.submit(single_stage(Duty::from_centi_pct(3000)), r.sched.next_tick());
+  r.submit(single_stage(Duty::from_centi_pct(1000)));
+  r.submit(single_stage(Duty::from_centi_pct(3000)));
   EXPECT_EQ(r.run(1)[0], Duty::from_centi_pct(3000).q16());
   // A profile whose start tick is already past never plays.
-  r.sched.submit(single_stage(Duty::from_centi_pct(5000)), TickStamp{0});
+  r.sched.submit(single_stage(Duty::from_centi_pct(5000)), TickStamp{0}, r.sched.basis());
   EXPECT_EQ(r.run(2), (std::vector<std::int32_t>(2, Duty::from_centi_pct(3000).q16())));
-  EXPECT_EQ(r.sched.stale_profiles(), 1u);
+  EXPECT_EQ(r.sched.late_profiles(), 1u);
+  EXPECT_EQ(r.sched.outdated_profiles(), 0u);
 }
 
 TEST(Scheduler, FaultTurnsTheBridgeOffAndLatchesUntilCleared) {
   Rig r;
-  r.sched.submit(single_stage(Duty::from_centi_pct(2000)), r.sched.next_tick());
+  r.submit(single_stage(Duty::from_centi_pct(2000)));
   r.run(2);
   r.sched.fault(Fault::external);
   EXPECT_FALSE(r.bridge.enabled());
   EXPECT_EQ(r.sched.fault_reason(), Fault::external);
   const std::size_t events = r.bridge.events().size();
   EXPECT_EQ(r.run(4), std::vector<std::int32_t>(4, 0));
-  EXPECT_FALSE(r.sched.submit(single_stage(Duty::from_centi_pct(2000)), r.sched.next_tick()));
+  EXPECT_FALSE(r.submit(single_stage(Duty::from_centi_pct(2000))));
   EXPECT_EQ(r.bridge.events().size(), events);  // nothing written while latched
-  r.sched.clear_fault();
+  EXPECT_TRUE(r.sched.clear_fault());
   EXPECT_EQ(r.sched.state(), SchedulerState::idle);
   EXPECT_EQ(r.sched.fault_reason(), Fault::none);
   EXPECT_EQ(r.run(2), std::vector<std::int32_t>(2, 0));  // still off: nothing queued
   EXPECT_FALSE(r.bridge.enabled());
-  r.sched.submit(single_stage(Duty::from_centi_pct(1500)), r.sched.next_tick());
+  r.submit(single_stage(Duty::from_centi_pct(1500)));
   EXPECT_EQ(r.run(1)[0], Duty::from_centi_pct(1500).q16());
   EXPECT_TRUE(r.bridge.enabled());
 }
 
 TEST(Scheduler, ProfileQueuedBeforeAFaultNeverPlaysAfterClearing) {
   Rig r;
-  r.sched.submit(single_stage(Duty::from_centi_pct(2000)), r.sched.next_tick() + Ticks{5});
+  r.submit(single_stage(Duty::from_centi_pct(2000)), 5);
   r.sched.fault(Fault::external);
   r.sched.clear_fault();
   EXPECT_EQ(r.run(8), std::vector<std::int32_t>(8, 0));
@@ -133,50 +139,97 @@ TEST(Scheduler, ProfileQueuedBeforeAFaultNeverPlaysAfterClearing) {
 TEST(Scheduler, BridgeErrorsAndEmptyProfilesFault) {
   Rig r;
   r.bridge.fail_next();
-  r.sched.submit(single_stage(Duty::from_centi_pct(2000)), r.sched.next_tick());
+  r.submit(single_stage(Duty::from_centi_pct(2000)));
   EXPECT_EQ(r.run(1)[0], 0);
   EXPECT_EQ(r.sched.fault_reason(), Fault::bridge_io);
   EXPECT_FALSE(r.bridge.enabled());
 
   Rig e;
-  e.sched.submit(Profile{}, e.sched.next_tick());
+  e.submit(Profile{});
   e.run(1);
   EXPECT_EQ(e.sched.fault_reason(), Fault::invalid_profile);
 }
 
-// A writer thread posts profiles as fast as it can while the "ISR" ticks. Profile i plays
-// i*8, i*8+1, ..., i*8+7 (held): any torn read would break that sequence.
-TEST(Scheduler, MailboxNeverTearsAProfileUnderConcurrentSubmission) {
+TEST(Scheduler, AProfilePredictedAlongAnotherPlaybackIsDroppedAsOutdated) {
   Rig r;
-  constexpr int kProfiles = 3000;
-  std::atomic<bool> done{false};
-  std::atomic<bool> ticking{false};
-  std::thread writer([&] {
-    while (!ticking.load()) std::this_thread::yield();
-    for (int i = 1; i <= kProfiles; ++i) {
-      Profile p;
-      for (int k = 0; k < 7; ++k) p.push(Duty::from_q16(i * 8 + k), Ticks{1});
-      p.push(Duty::from_q16(i * 8 + 7), Ticks{0});
-      r.sched.submit_asap(p);
-    }
-    done = true;
-  });
-  std::int32_t prev = -1;
-  int swaps = 0;
-  int after_done = 16;  // ticks after the writer finished: the last profile must play
-  ticking = true;
-  while (!done.load() || after_done-- > 0) {
-    const std::int32_t d = r.sched.on_tick().q16();
-    if (d == 0 && prev == -1) continue;  // nothing queued yet
-    const bool next_in_profile = d == prev + 1 && d % 8 != 0;
-    const bool held = d == prev && d % 8 == 7;
-    const bool new_profile = d % 8 == 0 && d / 8 > prev / 8;
-    ASSERT_TRUE(next_in_profile || held || new_profile) << "prev " << prev << " got " << d;
-    swaps += new_profile ? 1 : 0;
-    prev = d;
+  const Basis before = r.sched.basis();  // snapshot while idle
+  r.submit(single_stage(Duty::from_centi_pct(1000)));
+  r.run(1);  // something else started since `before`
+  r.sched.submit(single_stage(Duty::from_centi_pct(3000)), r.sched.next_tick() + Ticks{2}, before);
+  EXPECT_EQ(r.run(4), (std::vector<std::int32_t>(4, Duty::from_centi_pct(1000).q16())));
+  EXPECT_EQ(r.sched.outdated_profiles(), 1u);
+  // Predicted along what plays now: it starts.
+  r.sched.submit(single_stage(Duty::from_centi_pct(3000)), r.sched.next_tick() + Ticks{2}, r.sched.basis());
+  EXPECT_EQ(r.run(3)[2], Duty::from_centi_pct(3000).q16());
+}
+
+TEST(Scheduler, AFaultSinceTheBasisWasTakenDropsTheProfileEvenAfterAClear) {
+  Rig r;
+  const Basis before = r.sched.basis();
+  r.sched.fault(Fault::external);
+  r.sched.clear_fault();
+  EXPECT_TRUE(r.sched.submit(single_stage(Duty::from_centi_pct(3000)), r.sched.next_tick(), before));
+  EXPECT_EQ(r.run(3), std::vector<std::int32_t>(3, 0));
+  EXPECT_FALSE(r.bridge.enabled());
+}
+
+TEST(Scheduler, WakesTheDriverAtZeroDutyBeforeAStartFromIdle) {
+  Rig r{Duty::full(), Ticks{3}};
+  r.submit(single_stage(Duty::from_centi_pct(2000)), 5);  // starts at tick 5, wakes at tick 2
+  EXPECT_EQ(r.run(5), std::vector<std::int32_t>(5, 0));
+  EXPECT_EQ(r.sched.state(), SchedulerState::waking);
+  EXPECT_TRUE(r.bridge.enabled());
+  EXPECT_EQ(r.bridge.compare(), 0u);
+  const auto& ev = r.bridge.events();
+  ASSERT_GE(ev.size(), 3u);
+  EXPECT_EQ(ev[1], (BridgeEvent{TickStamp{2}, Kind::compare, 0}));
+  EXPECT_EQ(ev[2], (BridgeEvent{TickStamp{2}, Kind::enable, 1}));
+  EXPECT_EQ(r.run(1)[0], Duty::from_centi_pct(2000).q16());
+  EXPECT_EQ(r.sched.state(), SchedulerState::running);
+}
+
+TEST(Scheduler, AStartFromIdleTooSoonToWakeTheDriverIsLate) {
+  Rig r{Duty::full(), Ticks{3}};
+  r.submit(single_stage(Duty::from_centi_pct(2000)), 1);  // only one tick to wake in
+  EXPECT_EQ(r.run(4), std::vector<std::int32_t>(4, 0));
+  EXPECT_EQ(r.sched.late_profiles(), 1u);
+  EXPECT_FALSE(r.bridge.enabled());  // the woken driver is put back to sleep
+  EXPECT_EQ(r.sched.state(), SchedulerState::idle);
+}
+
+TEST(Scheduler, ALatchedFaultKeepsItsFirstReasonAndClearWithoutFaultIsANoOp) {
+  Rig r;
+  EXPECT_FALSE(r.sched.clear_fault());
+  r.sched.fault(Fault::bridge_io);
+  r.sched.fault(Fault::external);
+  EXPECT_EQ(r.sched.fault_reason(), Fault::bridge_io);
+  EXPECT_TRUE(r.sched.clear_fault());
+  EXPECT_EQ(r.sched.fault_reason(), Fault::none);
+}
+
+TEST(Scheduler, ASnapshotResolvesToThePlayingProfileUntilItsSlotIsFilledAgain) {
+  Rig r;
+  r.submit(three_stage());
+  r.run(1);
+  PlaybackSnapshot snap;
+  r.sched.snapshot(snap);  // mid-move: stage 0, two ticks left
+  ASSERT_TRUE(snap.running);
+  Playback pb;
+  ASSERT_TRUE(r.sched.resolve(snap, pb));
+  EXPECT_EQ(pb.profile, three_stage());
+  EXPECT_EQ(pb.cursor, (Cursor{0, 2}));
+  // Other profiles start and their submissions cycle through every slot: the snapshot's profile
+  // is gone, and resolve says so instead of handing back another profile.
+  for (int i = 0; i < 4; ++i) {
+    r.submit(single_stage(Duty::from_centi_pct(500 + 100 * i)));
+    r.run(1);
   }
-  writer.join();
-  EXPECT_GT(swaps, 0);
+  EXPECT_FALSE(r.sched.resolve(snap, pb));
+  // A fresh snapshot of what plays now resolves.
+  r.sched.snapshot(snap);
+  ASSERT_TRUE(r.sched.resolve(snap, pb));
+  EXPECT_EQ(pb.profile, single_stage(Duty::from_centi_pct(800)));
+  EXPECT_TRUE(pb.profile.in_hold(pb.cursor));
 }
 
 }  // namespace

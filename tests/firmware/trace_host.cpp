@@ -7,6 +7,7 @@
 
 #include "ldm/app.hpp"
 #include "ldm/hal/fake_bridge.hpp"
+#include "ldm/hal/lock.hpp"
 #include "ldm/hal/trace.hpp"
 #include "trace_sequence.hpp"
 
@@ -46,8 +47,9 @@ int main(int argc, char** argv) {
   hal::FakeBridge fake{clock, static_cast<std::uint32_t>(period)};
   hal::TracingBridge<hal::FakeBridge> bridge{fake};
   CountingWatchdog dog;
-  App<hal::TracingBridge<hal::FakeBridge>, CountingWatchdog> app{
-      bridge, dog, model.value(), Duty::from_q16(trace::kLimitQ16), State{}, Ticks{trace::kLeadTicks}};
+  hal::SpinLock lock;
+  App<hal::TracingBridge<hal::FakeBridge>, CountingWatchdog, hal::SpinLock> app{
+      bridge, dog, lock, model.value(), trace::kConfig};
   app.start();
   for (std::uint32_t t = 0; t < trace::kRunTicks; ++t) {
     app.play_sequence(trace::kSequence);

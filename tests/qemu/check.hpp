@@ -42,6 +42,26 @@ inline void check_range(const char* what, std::uint32_t got, std::uint32_t lo, s
   if (!ok) ++failures;
 }
 
+// Prints "figure NAME VALUE UNIT (limit LIMIT)" and counts a failure when VALUE > LIMIT: the
+// one form every checked figure takes, for scripts and the README.
+inline void figure(const char* name, std::uint32_t value, const char* unit, std::uint32_t limit) noexcept {
+  sh::write("figure ");
+  sh::write(name);
+  sh::write(" ");
+  sh::write_dec(value);
+  sh::write(" ");
+  sh::write(unit);
+  sh::write(" (limit ");
+  sh::write_dec(limit);
+  sh::write(")\n");
+  if (value > limit) {
+    sh::write("  FAIL ");
+    sh::write(name);
+    sh::write(" over its limit\n");
+    ++failures;
+  }
+}
+
 inline void section(const char* title) noexcept {
   sh::write(title);
   sh::write("\n");

@@ -4,7 +4,6 @@
 #include <cstdint>
 
 #include "board.hpp"
-#include "ldm/controller.hpp"
 #include "ldm/hal/cortexm/semihosting.hpp"
 #include "ldm/planner.hpp"
 #include "ldm/predict.hpp"
@@ -14,8 +13,6 @@ namespace {
 namespace sh = ldm::hal::cortexm::semihosting;
 using Counter = ldm::board::CycleCounter;
 
-constexpr std::uint32_t kTickIdleBudget = 80;
-constexpr std::uint32_t kTickStageBudget = 300;
 constexpr std::uint32_t kPlanBudget = 20'000;
 
 std::uint32_t g_overhead = 0;
@@ -50,33 +47,6 @@ int main() {
   g_overhead = Counter::measure([] {});
   bool ok = true;
 
-  // Ticks: play the optimal 10 mm move of the default plant on the real backend.
-  {
-    const Model m = make_model(ModelSpec{41'265'760, 803'000, 66'666'667, 100}).value();
-    Controller<board::Bridge> ctl{board::bridge(), m, Duty::from_q16(37'990)};
-    if (!ctl.move_to(PositionNm{10'000'000}).ok()) ok = false;
-    std::uint32_t idle_max = 0, stage_max = 0, idle_n = 0, stage_n = 0;
-    for (int k = 0; k < 400; ++k) {
-      const auto before = ctl.scheduler().stage_index();
-      const bool first = k == 0;
-      const std::uint32_t n = count([&] { ctl.on_tick(); });
-      if (first || ctl.scheduler().stage_index() != before) {
-        stage_max = n > stage_max ? n : stage_max;
-        ++stage_n;
-      } else {
-        idle_max = n > idle_max ? n : idle_max;
-        ++idle_n;
-      }
-    }
-    report("tick without a stage change (worst): ", idle_max, kTickIdleBudget, ok);
-    report("tick with a stage change (worst): ", stage_max, kTickStageBudget, ok);
-    sh::write("  (");
-    sh::write_dec(idle_n);
-    sh::write(" plain ticks, ");
-    sh::write_dec(stage_n);
-    sh::write(" stage changes)\n");
-  }
-
   // Generator: w 5..500 rad/s, zeta 0..1.5, two duty limits, moves up and down the holdable
   // range from rest and from moving states, 100 us ticks.
   Worst worst;
@@ -107,8 +77,11 @@ int main() {
             if (moving != 0) {  // a third of the way into a move toward `to`
               const auto first = plan_optimal(m, start, to, limit);
               if (!first.ok()) continue;
-              start = predict(m, start, true, first.value().profile, 0,
-                              first.value().profile[0].length.count(), first.value().end_tick / 3, limit);
+              Playback pb;
+              pb.running = true;
+              pb.profile = first.value().profile;
+              pb.cursor = pb.profile.first_tick();
+              start = predict(m, start, pb, first.value().end_tick / 3, limit);
             }
             const PositionNm target = moving != 0 ? from : to;
             bool planned = false;

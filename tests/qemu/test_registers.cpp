@@ -7,6 +7,7 @@
 
 #include "board.hpp"
 #include "check.hpp"
+#include "ldm/hal/cortexm/irq.hpp"
 #include "ldm/hal/stm32/in1in2_bridge.hpp"
 #include "ldm/hal/stm32/pwm_dir_bridge.hpp"
 #include "ldm/profile.hpp"
@@ -154,7 +155,8 @@ void exercise(Bridge& b) {
 // The scheduler writes the bridge: a profile +50 % for 2 ticks, -25 % for 2 ticks, hold +10 %.
 template <class Bridge>
 void exercise_through_scheduler(Bridge& b) {
-  static ldm::Scheduler<Bridge> scheduler{b, ldm::Duty::full()};
+  static ldm::hal::cortexm::IrqLock lock;
+  static ldm::Scheduler<Bridge, ldm::hal::cortexm::IrqLock> scheduler{b, lock, ldm::Duty::full()};
   ldm::Profile profile;
   profile.push(ldm::Duty::from_centi_pct(5000), ldm::Ticks{2});
   profile.push(ldm::Duty::from_centi_pct(-2500), ldm::Ticks{2});

@@ -3,6 +3,7 @@
 // final status over semihosting, exactly as ldm-trace-host prints them from the fake bridge.
 #include "board.hpp"
 #include "ldm/app.hpp"
+#include "ldm/hal/cortexm/irq.hpp"
 #include "ldm/hal/cortexm/semihosting.hpp"
 #include "ldm/hal/trace.hpp"
 #include "trace_sequence.hpp"
@@ -11,7 +12,7 @@ namespace {
 
 namespace sh = ldm::hal::cortexm::semihosting;
 using Traced = ldm::hal::TracingBridge<ldm::board::Bridge>;
-using TraceApp = ldm::App<Traced, ldm::board::Watchdog>;
+using TraceApp = ldm::App<Traced, ldm::board::Watchdog, ldm::hal::cortexm::IrqLock>;
 
 TraceApp* g_app = nullptr;
 Traced* g_bridge = nullptr;
@@ -37,8 +38,8 @@ int main() {
     sh::exit(1);
   }
   static Traced bridge{board::bridge()};
-  static TraceApp app{bridge,  board::watchdog(),       model.value(), Duty::from_q16(trace::kLimitQ16),
-                      State{}, Ticks{trace::kLeadTicks}};
+  static hal::cortexm::IrqLock lock;
+  static TraceApp app{bridge, board::watchdog(), lock, model.value(), trace::kConfig};
   g_bridge = &bridge;
   g_app = &app;
   app.start();

@@ -7,3 +7,7 @@ ldm_add_test(test_sim_cli
   LIBS ldm_analysis nlohmann_json::nlohmann_json)
 target_compile_definitions(test_sim_cli PRIVATE LDM_SIM_EXE="$<TARGET_FILE:ldm-sim>")
 add_dependencies(test_sim_cli ldm-sim)
+
+# The images' calibration constants against the simulator's calibration function.
+ldm_add_test(test_calibration SOURCES test_calibration.cpp LIBS ldm_sim)
+target_include_directories(test_calibration PRIVATE ${PROJECT_SOURCE_DIR}/boards/common)

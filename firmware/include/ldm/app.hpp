@@ -1,6 +1,8 @@
-// The board-independent firmware application: power-on into the safe state, the scheduler and
-// estimator on the tick, move commands planned in the main loop from the predicted state at a
-// later tick, watchdog, fault latch with its reason, and a small status block.
+// The board-independent firmware application, the same on every target (a board's tick interrupt
+// and main loop, Linux's tick and planning threads, the simulator's loop): commands in, the
+// scheduler and estimator on the tick, moves planned in the main loop from the state predicted
+// at a later tick, the fault latch with its reason, the watchdog, refusals with their reasons,
+// and a status block.
 #pragma once
 
 #include <atomic>
@@ -8,180 +10,390 @@
 #include <span>
 
 #include "ldm/command.hpp"
-#include "ldm/controller.hpp"
+#include "ldm/estimator.hpp"
 #include "ldm/hal/bridge.hpp"
+#include "ldm/hal/lock.hpp"
+#include "ldm/mailbox.hpp"
 #include "ldm/planner.hpp"
 #include "ldm/predict.hpp"
+#include "ldm/scheduler.hpp"
 
 namespace ldm {
 
+// How long the main loop may take to plan: the generator's budget (20,000 instructions on the
+// Cortex-M3, 0.4 ms at the 50 million instructions per second of a 72 MHz part running from
+// flash with wait states) plus the tick interrupt's share of the processor.
+inline constexpr std::uint32_t kPlanDeadlineUs = 500;
+
+// Whole ticks covering `us` microseconds (rounded up).
+constexpr Ticks ticks_covering(std::uint32_t us, std::uint32_t tick_us) {
+  return Ticks{(us + tick_us - 1) / tick_us};
+}
+
+struct AppConfig {
+  Duty limit = Duty::full();
+  // Ticks between the tick that takes a command and the start of its plan: the main loop's
+  // time to plan (ticks_covering(kPlanDeadlineUs, tick_us) on a board).
+  Ticks lead{5};
+  // Ticks a driver with a sleep pin needs after enable before it drives (DRV8876 nSLEEP: about
+  // 1 ms); a move from idle starts that much later, and the bridge is enabled at duty 0 first.
+  Ticks wake{0};
+};
+
+// Why the firmware started: a power-on (or reset pin) starts idle; a reset by the watchdog or
+// after a processor fault starts in the fault state with that reason, until a clear command.
+enum class StartCause : std::uint8_t { power_on, watchdog_reset, fault_reset };
+
 enum class AppState : std::uint8_t { idle, moving, holding, fault };
 
-// Why the last refused command was refused.
-enum class Reject : std::uint8_t { none, in_fault, plan_failed };
+// A refused command, for the main loop to report (a CAN Error frame).
+struct Refusal {
+  CommandKind command = CommandKind::move;
+  Reject reason = Reject::none;
+  PlanError plan_error{};  // when reason is plan_failed
+  std::uint32_t tick = 0;  // the tick it was refused at (or taken at, for a plan that failed)
+};
 
 struct Status {
   AppState state = AppState::idle;
   Fault fault = Fault::none;
-  PositionNm target{};
-  PositionNm estimate{};
-  Duty applied{};
+  StartCause start_cause = StartCause::power_on;
+  PositionNm target{};     // target of the latest accepted move (pending or playing)
+  PositionNm estimate{};   // the estimator's position
+  Duty applied{};          // duty of the last tick
+  bool move_done = false;  // the latest accepted move plays its hold stage
   std::uint32_t tick = 0;
-  std::uint32_t plans = 0;     // profiles handed to the scheduler
-  std::uint32_t rejected = 0;  // move commands refused
+  std::uint32_t plans = 0;       // profiles handed to the scheduler
+  std::uint32_t rejected = 0;    // commands refused, for any reason
+  std::uint32_t superseded = 0;  // moves replaced by a later one before they were planned
   Reject last_reject = Reject::none;
-  PlanError last_plan_error{};  // valid when last_reject is plan_failed
-  std::uint32_t stale = 0;      // plans that missed their start tick (then replanned)
+  PlanError last_plan_error{};      // valid when last_reject is plan_failed
+  std::uint32_t late = 0;           // plans that missed their start tick (then planned again)
+  std::uint32_t outdated = 0;       // plans predicted along a playback that had changed (again)
+  std::uint32_t refusals_lost = 0;  // refusals not reported one by one (their ring was full)
 };
 
-template <hal::HBridge Bridge, hal::Watchdog Dog, std::size_t QueueSize = 8>
+// `Bridge`, `Dog` and `Lock` are the board's (hal/ concepts). Contexts: one producer calls
+// submit()/submit_play(); the tick calls on_tick() (and play_sequence() before it); the main
+// loop calls poll() and next_refusal(); status() from any.
+template <hal::HBridge Bridge, hal::Watchdog Dog, hal::Mutex Lock, std::size_t QueueSize = 8>
 class App {
  public:
-  // `lead` ticks separate a command's tick from its plan's start: the main loop's time to plan.
-  App(Bridge& bridge, Dog& dog, const Model& model, Duty limit, State initial = {}, Ticks lead = Ticks{4})
-      : ctl_{bridge, model, limit, initial}, dog_{dog}, lead_{lead} {}
+  using Sched = Scheduler<Bridge, Lock>;
 
-  // Power-on: the scheduler has already turned the bridge off; start the watchdog.
-  void start() { dog_.start(); }
+  App(Bridge& bridge, Dog& dog, Lock& lock, const Model& model, const AppConfig& config, State initial = {})
+      : model_{model},
+        sched_{bridge, lock, config.limit, config.wake},
+        est_{model, initial},
+        dog_{dog},
+        lead_{config.lead.count()},
+        lead_and_wake_{config.lead.count() + config.wake.count()} {}
 
-  // Commands in; any one context (CAN interrupt, sequence player).
-  CommandQueue<QueueSize>& commands() { return queue_; }
-  // Plays the built-in sequence: call from the tick, before on_tick(). Entries are in tick order;
-  // one whose tick has passed (a late start) is queued at once.
-  void play_sequence(std::span<const TimedCommand> seq) {
-    while (seq_next_ < seq.size() && seq[seq_next_].tick <= tick_) queue_.push(seq[seq_next_++].command);
+  // Start (the scheduler has already turned the bridge off): latch the reason of an abnormal
+  // reset, then start the watchdog.
+  void start(StartCause cause = StartCause::power_on) {
+    start_cause_ = cause;
+    if (cause == StartCause::watchdog_reset) sched_.fault(Fault::watchdog_reset);
+    if (cause == StartCause::fault_reset) sched_.fault(Fault::cpu_fault);
+    dog_.start();
   }
+  // For a simulation that starts at rest at the initial state: holds it with `hold` from the
+  // first tick, as if it had been held before.
+  void hold_from_start(Duty hold) { sched_.submit_asap(single_stage(hold)); }
 
-  // Tick ISR: at most one command, then one scheduler + estimator tick. Fault and clear act
-  // before the tick so the estimator sees the duty the bridge really applied; a move is
-  // snapshotted after it, for a plan starting `lead` ticks later.
-  void on_tick() {
-    Scheduler<Bridge>& s = ctl_.scheduler();
+  // Producer: queues a command for the next tick, or refuses it (counted, and returned).
+  Reject submit(const Command& c) {
+    if (c.kind == CommandKind::play) return refuse_at_producer(Reject::invalid);  // use submit_play
+    if (!queue_.push(c)) return refuse_at_producer(Reject::queue_full);
+    return Reject::none;
+  }
+  // Producer: an explicit staged profile to play as given. The stages go straight to the main
+  // loop (the tick has no use for them); the command that times them goes through the tick.
+  Reject submit_play(const Profile& stages) {
+    if (stages.empty()) return refuse_at_producer(Reject::invalid);
+    if (queue_.full() || uploads_.full()) return refuse_at_producer(Reject::queue_full);
+    const std::uint32_t n = ++uploads_made_;
+    (void)uploads_.push(Upload{n, stages});  // cannot fail: this is the only producer
     Command c;
-    bool replan = false;
-    if (queue_.pop(c)) {
-      switch (c.kind) {
-        case CommandKind::move:
-          if (s.state() == SchedulerState::fault) {
-            reject(Reject::in_fault, PlanError{});
-          } else {
-            target_ = c.target;
-            has_target_ = true;
-            replan = true;
-          }
-          break;
-        case CommandKind::fault:
-          s.fault(Fault::external);
-          has_target_ = false;
-          break;
-        case CommandKind::clear_fault: s.clear_fault(); break;
-      }
-    }
-    ctl_.on_tick();
-    tick_ = tick_ + 1;
-    if (s.stale_profiles() != stale_seen_) {  // a plan came too late: plan again from now
-      stale_seen_ = s.stale_profiles();
-      replan = has_target_;
-    }
-    if (replan) request_plan(target_);
+    c.kind = CommandKind::play;
+    c.upload = n;
+    (void)queue_.push(c);
+    return Reject::none;
+  }
+  // Tick (before on_tick): queues the entries of a built-in sequence whose tick has come, in
+  // order; one that finds the queue full waits for the next tick.
+  void play_sequence(std::span<const TimedCommand> seq) {
+    const std::uint32_t now = sched_.next_tick().raw();
+    while (seq_next_ < seq.size() && seq[seq_next_].tick <= now && queue_.push(seq[seq_next_].command))
+      ++seq_next_;
   }
 
-  // Main loop: plans a pending request, and feeds the watchdog while the tick is alive.
-  void poll() {
-    const std::uint32_t seq = req_seq_.load(std::memory_order_acquire);
-    if (seq != handled_seq_ && (seq & 1u) == 0) {
-      const PlanRequest r = req_;
-      if (req_seq_.load(std::memory_order_acquire) == seq) {  // not rewritten meanwhile
-        handled_seq_ = seq;
-        plan(r);
-      }
+  // Tick interrupt: every queued command (an e-stop or clear acts before the scheduler's tick,
+  // so the estimator sees the duty the bridge really applied), one scheduler + estimator tick,
+  // then a plan request (a snapshot) when a move came or a plan must be made again.
+  void on_tick() {
+    const std::uint32_t now = sched_.next_tick().raw();
+    bool accepted = false;
+    queue_.drain([&](const Command& c) { take(c, now, accepted); });
+    const Duty applied = sched_.on_tick();
+    est_.advance(applied);
+    estimate_nm_.store(est_.state().x_nm, std::memory_order_relaxed);
+    applied_q16_.store(applied.q16(), std::memory_order_relaxed);
+    // A plan the scheduler dropped (late, or predicted along a playback that changed), or one
+    // the main loop found outdated before planning it: again, from a new snapshot. (Not a
+    // command the planner refused: that would only be refused again.)
+    const std::uint32_t dropped = sched_.dropped_profiles();
+    bool again = dropped != dropped_seen_;
+    dropped_seen_ = dropped;
+    if (resnap_.load(std::memory_order_relaxed) != 0) {
+      resnap_.store(0, std::memory_order_relaxed);
+      again = true;
     }
-    const std::uint32_t t = tick_;
+    if (accepted) {
+      request_plan(false);
+    } else if (again && current_valid_.load(std::memory_order_relaxed) != 0 &&
+               failed_serial_.load(std::memory_order_relaxed) != serial_.load(std::memory_order_relaxed) &&
+               !requests_.unread()) {
+      request_plan(true);  // (a request still unread will be planned anyway)
+    }
+  }
+
+  // Main loop: plans the latest request, and feeds the watchdog while the tick is alive.
+  void poll() {
+    if (requests_.take(request_slot_)) plan(requests_.slot(request_slot_));
+    const std::uint32_t t = sched_.next_tick().raw();
     if (t != fed_tick_) {
       fed_tick_ = t;
       dog_.feed();
     }
   }
 
-  // Status block; read from the tick context or with the tick masked.
+  // Main loop: the next refusal to report, oldest first; false when there is none.
+  bool next_refusal(Refusal& out) { return tick_refusals_.pop(out) || main_refusals_.pop(out); }
+
+  // Any context: every field is read from an atomic (fields written in different contexts are
+  // not read as one consistent snapshot).
   Status status() const {
-    const Scheduler<Bridge>& s = ctl_.scheduler();
     Status st;
-    st.fault = s.fault_reason();
-    switch (s.state()) {
+    st.fault = sched_.fault_reason();
+    switch (sched_.state()) {
       case SchedulerState::idle: st.state = AppState::idle; break;
+      case SchedulerState::waking: st.state = AppState::moving; break;
       case SchedulerState::fault: st.state = AppState::fault; break;
-      case SchedulerState::running:
-        st.state = s.in_hold_stage() ? AppState::holding : AppState::moving;
-        break;
+      case SchedulerState::running: st.state = sched_.in_hold() ? AppState::holding : AppState::moving; break;
     }
-    st.target = target_;
-    st.estimate = PositionNm{ctl_.estimate().x_nm};
-    st.applied = s.applied();
-    st.tick = tick_;
-    st.plans = plans_;
-    st.rejected = rejected_;
-    st.last_reject = last_reject_;
-    st.last_plan_error = last_error_;
-    st.stale = s.stale_profiles();
+    st.move_done = st.state == AppState::holding && current_valid_.load(std::memory_order_relaxed) != 0 &&
+                   sched_.active_command() == serial_.load(std::memory_order_relaxed);
+    st.start_cause = start_cause_;
+    st.target = PositionNm{target_nm_.load(std::memory_order_relaxed)};
+    st.estimate = PositionNm{estimate_nm_.load(std::memory_order_relaxed)};
+    st.applied = Duty::from_q16(applied_q16_.load(std::memory_order_relaxed));
+    st.tick = sched_.next_tick().raw();
+    st.plans = plans_.load(std::memory_order_relaxed);
+    st.rejected = rejected_.load(std::memory_order_relaxed);
+    st.superseded = superseded_.load(std::memory_order_relaxed);
+    st.last_reject = last_reject_.load(std::memory_order_relaxed);
+    st.last_plan_error = last_plan_error_.load(std::memory_order_relaxed);
+    st.late = sched_.late_profiles();
+    st.outdated = sched_.outdated_profiles();
+    st.refusals_lost = refusals_lost_.load(std::memory_order_relaxed);
     return st;
   }
 
-  Controller<Bridge>& controller() { return ctl_; }
+  // Main loop: the profile last handed to the scheduler (for tools that report what played).
+  const Profile& last_plan() const { return last_plan_; }
+  const Model& model() const { return model_; }
+  Duty limit() const { return sched_.limit(); }
+  // Tick context (or with the tick stopped): the estimator's state.
+  State estimate() const { return est_.state(); }
+  const Sched& scheduler() const { return sched_; }
 
  private:
+  struct Upload {
+    std::uint32_t number = 0;
+    Profile stages{};
+  };
+  // What the main loop needs to plan: the command, and the tick's snapshot when it came.
   struct PlanRequest {
-    TickStamp start;
-    State state;
-    typename Scheduler<Bridge>::Cursor cursor;
-    PositionNm target;
+    std::uint32_t serial = 0;  // of the command; its plan carries it back (PlanTag)
+    bool again = false;        // the same command again: `command` is not filled in
+    Command command{};
+    TickStamp next{};   // the tick after the snapshot
+    TickStamp start{};  // where the plan starts
+    State state{};      // the estimate after the snapshot's tick
+    PlaybackSnapshot playback{};
   };
 
-  // Tick context: snapshot what the plan needs (a seqlock: odd while being written).
-  void request_plan(PositionNm target) {
-    const std::uint32_t seq = req_seq_.load(std::memory_order_relaxed);
-    req_seq_.store(seq + 1, std::memory_order_relaxed);
-    std::atomic_signal_fence(std::memory_order_release);
-    const Scheduler<Bridge>& s = ctl_.scheduler();
-    req_ = PlanRequest{s.next_tick() + lead_, ctl_.estimate(), s.cursor(), target};
-    req_seq_.store(seq + 2, std::memory_order_release);
-  }
-
-  void plan(const PlanRequest& r) {
-    const Scheduler<Bridge>& s = ctl_.scheduler();
-    const State at_start = predict(ctl_.model(), r.state, r.cursor.running, r.cursor.profile, r.cursor.stage,
-                                   r.cursor.remaining, lead_.count(), s.limit());
-    const auto p = plan_optimal(ctl_.model(), at_start, r.target, s.limit());
-    if (!p.ok()) {
-      reject(Reject::plan_failed, p.error());
+  // Tick: one command.
+  void take(const Command& c, std::uint32_t now, bool& accepted) {
+    switch (c.kind) {
+      case CommandKind::estop:
+        sched_.fault(Fault::external);
+        current_valid_.store(0, std::memory_order_relaxed);  // over: no plan of it starts again
+        return;
+      case CommandKind::clear_fault: sched_.clear_fault(); return;
+      case CommandKind::move:
+      case CommandKind::play: break;
+    }
+    if (sched_.state_in_tick() == SchedulerState::fault) {
+      refuse_at_tick(c.kind, Reject::in_fault, now);
       return;
     }
-    if (ctl_.scheduler().submit(p.value().profile, r.start)) plans_ = plans_ + 1;
+    if (accepted)
+      superseded_.store(superseded_.load(std::memory_order_relaxed) + 1, std::memory_order_relaxed);
+    accepted = true;
+    requests_.writer_slot().command = c;  // published with the snapshot after the tick
+    current_valid_.store(1, std::memory_order_relaxed);
+    serial_.store(serial_.load(std::memory_order_relaxed) + 1, std::memory_order_relaxed);
+    if (c.kind == CommandKind::move) target_nm_.store(c.target.nm(), std::memory_order_relaxed);
   }
 
-  void reject(Reject why, PlanError e) {
-    last_reject_ = why;
-    last_error_ = e;
-    rejected_ = rejected_ + 1;
+  // Tick: the snapshot for the current command, published for the main loop (with the command
+  // itself, which take() wrote, unless the command is one the main loop already has).
+  void request_plan(bool again) {
+    PlanRequest& r = requests_.writer_slot();
+    r.serial = serial_.load(std::memory_order_relaxed);
+    r.again = again;
+    r.next = sched_.next_tick();
+    r.state = est_.state();
+    sched_.snapshot(r.playback);
+    r.start = r.next + Ticks{r.playback.running ? lead_ : lead_and_wake_};
+    requests_.publish();
   }
 
-  Controller<Bridge> ctl_;
+  // Main loop: builds the profile of a request from the state predicted at its start, and
+  // submits it, or refuses it with the reason.
+  void plan(const PlanRequest& req) {
+    if (!req.again) {
+      last_command_ = req.command;
+      last_serial_ = req.serial;
+    } else if (req.serial != last_serial_) {
+      return;  // a request for a command this loop never saw (cannot happen: the tick checks)
+    }
+    const PlanRequest& r = req;
+    const Command& command = last_command_;
+    Playback playing;
+    if (!sched_.resolve(r.playback, playing)) {
+      resnap_.store(1, std::memory_order_relaxed);  // another profile started: a new snapshot
+      return;
+    }
+    const State at_start =
+        predict(model_, r.state, playing, static_cast<std::uint32_t>(r.start.since(r.next)), sched_.limit());
+    Profile profile;
+    PositionNm target = command.target;
+    if (command.kind == CommandKind::play) {
+      const Upload* u = nullptr;
+      while ((u = uploads_.front()) != nullptr && u->number < command.upload) uploads_.drop_front();
+      if (u == nullptr || u->number != command.upload) {
+        // Planned before (a replan): the stages are the last ones taken.
+        if (last_upload_.number != command.upload) return refuse_in_main(r, Reject::invalid, PlanError{});
+      } else {
+        last_upload_ = *u;
+        uploads_.drop_front();
+      }
+      profile = last_upload_.stages;
+      target = PositionNm{model_.rest_nm(profile.hold_duty().clamped(sched_.limit()))};
+    } else {
+      const auto built = build_move(command, at_start);
+      if (!built.ok()) return refuse_in_main(r, Reject::plan_failed, built.error());
+      profile = built.value();
+    }
+    if (!sched_.submit(profile, r.start, r.playback.basis, PlanTag{r.serial, target}))
+      return refuse_in_main(r, Reject::in_fault, PlanError{});
+    last_plan_ = profile;
+    plans_.store(plans_.load(std::memory_order_relaxed) + 1, std::memory_order_relaxed);
+  }
+
+  // Main loop: the profile of a move command, from the state at its start.
+  Expected<Profile, PlanError> build_move(const Command& c, State at_start) const {
+    using R = Expected<Profile, PlanError>;
+    const Duty limit = sched_.limit();
+    if (c.profile == MoveProfile::optimal) {
+      const auto p = plan_optimal(model_, at_start, c.target, limit);
+      if (!p.ok()) return R::failure(p.error());
+      return p.value().profile;
+    }
+    // The paper's kinds: the limit toward the target, with the caller's timings.
+    const std::int64_t hold_q16 =
+        fx::div_round(std::int64_t{c.target.nm()} * Duty::kOne, model_.spec().gain_nm_per_duty);
+    if (fx::abs64(hold_q16) >= limit.q16()) return R::failure(PlanError::target_not_holdable);
+    const Duty hold = Duty::from_q16(static_cast<std::int32_t>(hold_q16));
+    const Duty drive = c.target.nm() >= at_start.x_nm ? limit : -limit;
+    switch (c.profile) {
+      case MoveProfile::single: return single_stage(hold);
+      case MoveProfile::dual: return dual_stage(drive, c.t1, hold);
+      case MoveProfile::triple: return triple_stage(drive, c.t1, c.t2, hold);
+      case MoveProfile::quadruple: return quadruple_stage(drive, c.t1, c.t2, c.t3, hold);
+      case MoveProfile::optimal: break;
+    }
+    return R::failure(PlanError::duty_limit_invalid);
+  }
+
+  void count_refusal(Reject why, PlanError e) {
+    rejected_.fetch_add(1, std::memory_order_relaxed);
+    last_reject_.store(why, std::memory_order_relaxed);
+    last_plan_error_.store(e, std::memory_order_relaxed);
+  }
+  Reject refuse_at_producer(Reject why) {
+    count_refusal(why, PlanError{});
+    return why;
+  }
+  void refuse_at_tick(CommandKind k, Reject why, std::uint32_t now) {
+    count_refusal(why, PlanError{});
+    if (!tick_refusals_.push(Refusal{k, why, PlanError{}, now}))
+      refusals_lost_.fetch_add(1, std::memory_order_relaxed);
+  }
+  void refuse_in_main(const PlanRequest& r, Reject why, PlanError e) {
+    failed_serial_.store(r.serial, std::memory_order_relaxed);
+    count_refusal(why, e);
+    if (!main_refusals_.push(Refusal{last_command_.kind, why, e, r.next.raw()}))
+      refusals_lost_.fetch_add(1, std::memory_order_relaxed);
+  }
+
+  const Model& model_;
+  Sched sched_;
+  Estimator est_;
   Dog& dog_;
-  const Ticks lead_;
+  const std::uint32_t lead_;
+  const std::uint32_t lead_and_wake_;  // a start from idle waits for the driver too
+  StartCause start_cause_ = StartCause::power_on;
+
+  // Producer -> tick, producer -> main loop.
   CommandQueue<QueueSize> queue_;
-  std::size_t seq_next_ = 0;
-  volatile std::uint32_t tick_ = 0;
+  SpscRing<Upload, 4> uploads_;
+  std::uint32_t uploads_made_ = 0;  // producer
+  std::size_t seq_next_ = 0;        // tick (sequence player)
+
+  // Tick state.
+  // Written by the tick only (atomic: status() reads them). A command is current: one to plan
+  // again if its plan is dropped; its serial.
+  std::atomic<std::uint8_t> current_valid_{0};  // a bool (atomic<bool> outlines at -Os)
+  std::atomic<std::uint32_t> serial_{0};
+  std::uint32_t dropped_seen_ = 0;
+  Mailbox<PlanRequest, 3> requests_;  // tick -> main loop
+  SpscRing<Refusal, 8> tick_refusals_;
+
+  // Main loop state.
+  std::uint8_t request_slot_ = Mailbox<PlanRequest, 3>::kReaderFirst;
+  Command last_command_{};
+  std::uint32_t last_serial_ = 0;
+  Upload last_upload_{};
+  Profile last_plan_{};
+  SpscRing<Refusal, 8> main_refusals_;  // pushed and popped by the main loop only
   std::uint32_t fed_tick_ = 0;
-  std::uint32_t stale_seen_ = 0;
-  PositionNm target_{};
-  bool has_target_ = false;
-  PlanRequest req_{};
-  std::atomic<std::uint32_t> req_seq_{0};
-  std::uint32_t handled_seq_ = 0;
-  std::uint32_t plans_ = 0;
-  std::uint32_t rejected_ = 0;
-  Reject last_reject_ = Reject::none;
-  PlanError last_error_{};
+
+  // Status, written by one context each (rejected_ and its reason by all three).
+  std::atomic<std::int32_t> estimate_nm_{0};
+  std::atomic<std::int32_t> applied_q16_{0};
+  std::atomic<std::int32_t> target_nm_{0};
+  std::atomic<std::uint32_t> plans_{0};
+  std::atomic<std::uint32_t> rejected_{0};
+  std::atomic<std::uint32_t> superseded_{0};
+  std::atomic<Reject> last_reject_{Reject::none};
+  std::atomic<PlanError> last_plan_error_{};
+  std::atomic<std::uint32_t> refusals_lost_{0};
+  std::atomic<std::uint32_t> failed_serial_{0};  // main loop -> tick: the last command refused there
+  std::atomic<std::uint8_t> resnap_{0};          // main loop -> tick: a snapshot was outdated
 };
 
 }  // namespace ldm

@@ -1,5 +1,5 @@
-// Predicts the estimate a given number of ticks ahead along the profile being played, so a
-// plan computed now can start exactly at a later tick from the state the coil will be in.
+// Predicts the estimate a given number of ticks ahead along the playback in progress, so a plan
+// computed now can start exactly at a later tick from the state the coil will be in then.
 #pragma once
 
 #include <cstdint>
@@ -10,23 +10,26 @@
 
 namespace ldm {
 
-// State after `ticks` more ticks, starting from `s`, when the next tick continues stage
-// `stage` with `remaining` ticks left in it (the scheduler's cursor); duties clamped to
-// `limit`. With `running` false the bridge is off: duty 0. At most one advance per stage.
-constexpr State predict(const Model& m, State s, bool running, const Profile& p, std::size_t stage,
-                        std::uint32_t remaining, std::uint32_t ticks, Duty limit) {
-  if (!running || p.empty()) return m.advance(s, 0, ticks);
-  const std::size_t last = p.size() - 1;
+// State `ticks` ticks after `s` (the state after the tick `pb.cursor` describes) while `pb`
+// plays on, each duty clamped to `limit`; with the bridge off, the free response. The same
+// duties, tick by tick, as the scheduler plays; at most one advance per stage.
+constexpr State predict(const Model& m, State s, const Playback& pb, std::uint32_t ticks, Duty limit) {
+  if (!pb.running || pb.profile.empty()) return m.advance(s, 0, ticks);
+  const Profile& p = pb.profile;
+  Cursor c = pb.cursor;
+  const auto rest = [&](const Cursor& at) { return m.rest_nm(p[at.stage].duty.clamped(limit)); };
   while (ticks > 0) {
-    if (stage != last && remaining == 0) {
-      ++stage;
-      remaining = p[stage].length.count();
+    if (p.in_hold(c)) return m.advance(s, rest(c), ticks);
+    if (c.remaining == 0) {  // the next tick enters the next stage
+      p.next_tick(c);
+      s = m.step(s, rest(c), 0);
+      --ticks;
       continue;
     }
-    const std::uint32_t n = stage == last ? ticks : (remaining < ticks ? remaining : ticks);
-    s = m.advance(s, m.rest_nm(p[stage].duty.clamped(limit)), n);
+    const std::uint32_t n = c.remaining < ticks ? c.remaining : ticks;
+    s = m.advance(s, rest(c), n);
+    c.remaining -= n;
     ticks -= n;
-    if (stage != last) remaining -= n;
   }
   return s;
 }

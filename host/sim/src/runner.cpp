@@ -6,7 +6,8 @@
 #include <sstream>
 #include <stdexcept>
 
-#include "ldm/controller.hpp"
+#include "ldm/app.hpp"
+#include "ldm/hal/lock.hpp"
 
 namespace ldm::sim {
 namespace {
@@ -27,58 +28,41 @@ std::string fmt(double v) {
   return os.str();
 }
 
-// Builds the profile a command plays, or explains why it cannot.
-struct Built {
-  Profile profile;
-  std::string error;
-};
-
-Built build_profile(const RunConfig& c, Controller<hal::FakeBridge>& ctl, double target_m) {
-  Built b;
-  const double gain = c.plant.gain_m_per_duty();
-  const double hold = target_m / gain;
-  if (c.kind != ProfileKind::stages && std::fabs(hold) >= c.duty_max) {
-    b.error = "target " + fmt(target_m * 1e3) + " mm needs a hold duty of " + fmt(hold * 100) +
-              " %, beyond the duty limit of " + fmt(c.duty_max * 100) + " %";
-    return b;
-  }
-  const double here_m = ctl.estimate().x_nm * 1e-9;
-  const Duty limit = to_duty(c.duty_max);
-  const Duty drive = target_m >= here_m ? limit : -limit;
-  const Duty hold_d = to_duty(hold);
+// The command a move of the run sends to the application, by profile kind.
+Command command_for(const RunConfig& c, double target_m) {
+  Command cmd;
+  cmd.kind = CommandKind::move;
+  cmd.target = PositionNm{static_cast<std::int32_t>(std::lround(target_m * 1e9))};
+  cmd.t1 = to_ticks(c.t1_s, c.tick_s);
+  cmd.t2 = to_ticks(c.t2_s, c.tick_s);
+  cmd.t3 = to_ticks(c.t3_s, c.tick_s);
   switch (c.kind) {
-    case ProfileKind::single: b.profile = single_stage(hold_d); break;
-    case ProfileKind::dual: b.profile = dual_stage(drive, to_ticks(c.t1_s, c.tick_s), hold_d); break;
-    case ProfileKind::triple:
-      b.profile = triple_stage(drive, to_ticks(c.t1_s, c.tick_s), to_ticks(c.t2_s, c.tick_s), hold_d);
-      break;
-    case ProfileKind::quadruple:
-      b.profile = quadruple_stage(drive, to_ticks(c.t1_s, c.tick_s), to_ticks(c.t2_s, c.tick_s),
-                                  to_ticks(c.t3_s, c.tick_s), hold_d);
-      break;
-    case ProfileKind::stages:
-      for (const StageSpec& s : c.stages) {
-        if (!b.profile.push(to_duty(s.duty), to_ticks(s.duration_s, c.tick_s))) {
-          b.error = "--stages: at most " + std::to_string(Profile::kCapacity) +
-                    " stages with duties within +-100 %";
-          return b;
-        }
-      }
-      break;
-    case ProfileKind::optimal: {
-      const auto plan = plan_optimal(ctl.model(), ctl.estimate(),
-                                     PositionNm{static_cast<std::int32_t>(std::lround(target_m * 1e9))},
-                                     ctl.scheduler().limit());
-      if (!plan.ok()) {
-        b.error = std::string{"optimal profile: "} + to_string(plan.error());
-        return b;
-      }
-      b.profile = plan.value().profile;
-      break;
-    }
+    case ProfileKind::single: cmd.profile = MoveProfile::single; break;
+    case ProfileKind::dual: cmd.profile = MoveProfile::dual; break;
+    case ProfileKind::triple: cmd.profile = MoveProfile::triple; break;
+    case ProfileKind::quadruple: cmd.profile = MoveProfile::quadruple; break;
+    case ProfileKind::optimal:
+    case ProfileKind::stages: cmd.profile = MoveProfile::optimal; break;
   }
-  return b;
+  return cmd;
 }
+
+// One line naming why the application refused a move of the run.
+std::string refusal_text(const RunConfig& c, const Refusal& r, double target_m) {
+  if (r.reason != Reject::plan_failed) return std::string{"move refused: "} + to_string(r.reason);
+  if (r.plan_error == PlanError::target_not_holdable) {
+    const double hold = target_m / c.plant.gain_m_per_duty();
+    return "target " + fmt(target_m * 1e3) + " mm needs a hold duty of " + fmt(hold * 100) +
+           " %, beyond the duty limit of " + fmt(c.duty_max * 100) + " %";
+  }
+  const char* kind = c.kind == ProfileKind::optimal ? "optimal profile: " : "profile: ";
+  return std::string{kind} + to_string(r.plan_error);
+}
+
+struct NullWatchdog {
+  void start() noexcept {}
+  void feed() noexcept {}
+};
 
 }  // namespace
 
@@ -158,8 +142,14 @@ static RunResult run_checked(const RunConfig& c) {
 
   hal::FakeClock clock;
   hal::FakeBridge bridge{clock, c.pwm_counts};
+  hal::SpinLock lock;
+  NullWatchdog dog;
   const State initial{static_cast<std::int32_t>(std::lround(c.from_m * 1e9)), 0};
-  Controller<hal::FakeBridge> ctl{bridge, model.value(), to_duty(c.duty_max), initial};
+  // The application the boards run, with the lead of a board at this tick; the fake bridge
+  // needs no wake time. Planning runs between ticks, as the main loop would.
+  const AppConfig config{to_duty(c.duty_max), ticks_covering(kPlanDeadlineUs, spec.tick_us), Ticks{0}};
+  App<hal::FakeBridge, NullWatchdog, hal::SpinLock> app{bridge, dog, lock, model.value(), config, initial};
+  app.start();
   std::unique_ptr<host::Plant> plant;
   if (needs_full_model(c)) {
     host::FullModelOptions opt;
@@ -172,31 +162,54 @@ static RunResult run_checked(const RunConfig& c) {
   const double hold0 = c.from_m / gain;
   plant->reset(host::PlantState{c.from_m, 0.0, hold0 * c.plant.supply_v / c.plant.resistance_ohm});
   // At rest at the start: its hold duty was on before t = 0.
-  ctl.play(single_stage(to_duty(hold0)));
+  app.hold_from_start(to_duty(hold0));
 
   const auto n_ticks = static_cast<std::uint64_t>(std::ceil(c.duration_s / c.tick_s - 1e-9));
   r.samples.reserve(n_ticks + 1);
   r.samples.push_back(Sample{0.0, c.from_m, 0.0, hold0, plant->state().current_a});
   std::size_t next_move = 0;
+  std::uint32_t plans_seen = 0;
   for (std::uint64_t k = 0; k < n_ticks; ++k) {
     const double t = static_cast<double>(k) * c.tick_s;
     while (next_move < c.moves.size() && c.moves[next_move].t_s <= t + 1e-12) {
       const MoveCommand& mv = c.moves[next_move++];
-      Built b = build_profile(c, ctl, mv.target_m);
-      if (!b.error.empty()) {
-        r.error = b.error;
+      Reject sent = Reject::none;
+      if (c.kind == ProfileKind::stages) {
+        Profile stages;
+        for (const StageSpec& st : c.stages) {
+          if (!stages.push(to_duty(st.duty), to_ticks(st.duration_s, c.tick_s))) {
+            r.error = "--stages: at most " + std::to_string(Profile::kCapacity) +
+                      " stages with duties within +-100 %";
+            return r;
+          }
+        }
+        sent = app.submit_play(stages);
+      } else {
+        sent = app.submit(command_for(c, mv.target_m));
+      }
+      if (sent != Reject::none) {
+        r.error = std::string{"move refused: "} + to_string(sent);
         return r;
       }
-      ctl.play(b.profile);
-      PlayedProfile pp{t, mv.target_m, plant->state().x_m, {}};
-      for (std::size_t i = 0; i < b.profile.size(); ++i) {
-        const bool last = i + 1 == b.profile.size();
-        pp.stages.push_back(
-            StageSpec{to_fraction(b.profile[i].duty), last ? 0.0 : b.profile[i].length.count() * c.tick_s});
-      }
-      r.profiles.push_back(std::move(pp));
+      r.profiles.push_back(PlayedProfile{t, mv.target_m, plant->state().x_m, {}});
     }
-    ctl.on_tick();
+    app.on_tick();
+    app.poll();
+    Refusal refused;
+    if (app.next_refusal(refused)) {
+      r.error = refusal_text(c, refused, r.profiles.empty() ? 0.0 : r.profiles.back().target_m);
+      return r;
+    }
+    if (app.status().plans != plans_seen) {  // the stages the application planned, for the report
+      plans_seen = app.status().plans;
+      const Profile& p = app.last_plan();
+      std::vector<StageSpec>& stages = r.profiles.back().stages;
+      stages.clear();
+      for (std::size_t i = 0; i < p.size(); ++i) {
+        const bool last = i + 1 == p.size();
+        stages.push_back(StageSpec{to_fraction(p[i].duty), last ? 0.0 : p[i].length.count() * c.tick_s});
+      }
+    }
     plant->advance(c.tick_s, bridge.applied_duty());
     clock.advance();
     const host::PlantState s = plant->state();

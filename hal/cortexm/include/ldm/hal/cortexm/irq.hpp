@@ -18,6 +18,25 @@ inline std::uint32_t primask() noexcept {
 
 inline void wait_for_interrupt() noexcept { asm volatile("wfi" ::: "memory"); }
 
+// The scheduler's lock on a single-core Cortex-M (satisfies ldm::hal::Mutex): masks interrupts,
+// so no interrupt (a fault raised in one) can come between the check of the fault latch and the
+// bridge write. Restores the mask it found, so it nests inside a masked region. While it is
+// held nothing can preempt the holder, so one saved mask per lock is enough.
+class IrqLock {
+ public:
+  void lock() noexcept {
+    const std::uint32_t was = primask();
+    irq_disable();
+    was_masked_ = (was & 1u) != 0;
+  }
+  void unlock() noexcept {
+    if (!was_masked_) irq_enable();
+  }
+
+ private:
+  bool was_masked_ = false;
+};
+
 // Masks interrupts for its lifetime; leaves them masked on exit if they were masked on entry.
 class CriticalSection {
  public:

@@ -60,6 +60,7 @@ struct ScbRegisters {
 static_assert(offsetof(ScbRegisters, CFSR) == 0x28);
 inline constexpr std::uintptr_t SCB_BASE = 0xE000'ED00;
 inline ScbRegisters& scb() noexcept { return block_at<ScbRegisters>(SCB_BASE); }
+inline constexpr std::uint32_t ICSR_PENDSTSET = 1u << 26;  // pends SysTick
 inline constexpr std::uint32_t AIRCR_VECTKEY = 0x05FAu << 16;
 inline constexpr std::uint32_t AIRCR_SYSRESETREQ = 1u << 2;
 

@@ -30,6 +30,8 @@ class SysTickSource {
     s.CSR = scs::SYST_CSR_CLKSOURCE | scs::SYST_CSR_TICKINT | scs::SYST_CSR_ENABLE;
   }
   static void stop() noexcept { scs::systick().CSR = 0; }
+  // Sets the handler without starting the counter (a test pends the exception itself).
+  static void set_handler(Handler handler) noexcept { handler_.store(handler, std::memory_order_relaxed); }
 
   // Body of SysTick_Handler. Only the interrupt writes the count, so load + store is enough.
   static void isr() noexcept {
