@@ -4,8 +4,11 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
+#include <memory>
 #include <numbers>
 #include <stdexcept>
+#include <string>
 #include <vector>
 
 #include "ldm/host/plant.hpp"
@@ -432,6 +435,140 @@ TEST(FullPlant, ResetOntoAStopMovingIntoItIsAnImpact) {
   EXPECT_EQ(plant->state().v_mps, 0.0);
 }
 
+// ---- The quasi-static coil: bounded work, bounded error -----------------------------------
+
+// One line per figure a test checks, for the log: `figure NAME VALUE UNIT (limit LIMIT)`.
+void print_figure(const std::string& name, double value, const char* unit, double limit) {
+  std::printf("figure %s %.6g %s (limit %.6g)\n", name.c_str(), value, unit, limit);
+}
+
+// The paper-like staged move at the default duty limit (57.97 %): push, brake, hold 10 mm.
+double limit_staged_duty(int tick) {
+  if (tick < 150) return 0.58;
+  if (tick < 260) return -0.58;
+  return 0.15;
+}
+
+// Runs `ticks` ticks of limit_staged_duty; returns the plant for its state and work.
+std::unique_ptr<Plant> run_staged(const PlantParams& p, const FullModelOptions& options, int ticks) {
+  auto plant = make_full_plant(p, options);
+  plant->reset({});
+  for (int n = 0; n < ticks; ++n) plant->advance(kTickS, limit_staged_duty(n));
+  return plant;
+}
+
+TEST(FullPlant, TinyInductanceIsTheQuasiStaticLimitWithBoundedWork) {
+  // Before, the work grew as 1 / L (L = 1e-9 H: about 40 s for a 10 mm move; 1e-14 H: "step
+  // size underflow"). L / R far below every other time scale is the inductance-0 model: the
+  // same trajectory and the same work, at most about one step per tick (2700 ticks: the
+  // default 10 mm run) plus the events.
+  const int ticks = 2700;
+  PlantParams zero = default_plant();
+  zero.inductance_h = 0.0;
+  const auto reference = run_staged(zero, averaged(), ticks);
+  const auto reference_steps = static_cast<double>(reference->work().steps);
+  print_figure("full_plant_steps_L0", reference_steps, "steps", ticks);
+  EXPECT_LE(reference_steps, ticks);
+  for (const double inductance_h : {1e-14, 1e-12, 1e-9, 1e-7}) {
+    PlantParams p = default_plant();
+    p.inductance_h = inductance_h;
+    ASSERT_TRUE(coil_model(p, averaged(), kTickS).quasi_static) << inductance_h;
+    const auto plant = run_staged(p, averaged(), ticks);
+    const auto steps = static_cast<double>(plant->work().steps);
+    char name[64];
+    std::snprintf(name, sizeof name, "full_plant_steps_L%g", inductance_h);
+    print_figure(name, steps, "steps", ticks);
+    EXPECT_LE(steps, ticks) << inductance_h;
+    EXPECT_EQ(plant->work().steps, reference->work().steps) << inductance_h;
+    EXPECT_EQ(plant->state().x_m, reference->state().x_m) << inductance_h;
+    EXPECT_EQ(plant->state().current_a, reference->state().current_a) << inductance_h;
+  }
+}
+
+TEST(FullPlant, QuasiStaticErrorIsBoundedByTauTimesTopSpeed) {
+  // At a moderate L (tau = L / R = 10 us, a tenth of the tick) both ways are affordable: the
+  // coil integrated (ratios 0) against the same coil forced quasi-static. The quasi-static
+  // current leads the real one by tau, so the positions differ by at most tau * max |v| (exact
+  // without back-EMF and friction; the default plant has both): the bound coil_model relies on.
+  PlantParams p = default_plant();
+  p.inductance_h = 10e-6 * p.resistance_ohm;
+  const double tau_s = p.inductance_h / p.resistance_ohm;
+  FullModelOptions integrated = averaged();
+  integrated.quasi_static_mechanical_ratio = 0.0;
+  integrated.quasi_static_input_ratio = 0.0;
+  FullModelOptions forced = averaged();
+  forced.quasi_static_mechanical_ratio = 0.5;
+  forced.quasi_static_input_ratio = 0.5;
+  ASSERT_FALSE(coil_model(p, integrated, kTickS).quasi_static);
+  ASSERT_TRUE(coil_model(p, forced, kTickS).quasi_static);
+  auto real = make_full_plant(p, integrated);
+  auto quasi = make_full_plant(p, forced);
+  real->reset({});
+  quasi->reset({});
+  double worst_m = 0.0;
+  double fastest_mps = 0.0;
+  for (int n = 0; n < 3000; ++n) {
+    real->advance(kTickS, limit_staged_duty(n));
+    quasi->advance(kTickS, limit_staged_duty(n));
+    worst_m = std::max(worst_m, std::fabs(real->state().x_m - quasi->state().x_m));
+    fastest_mps = std::max(fastest_mps, std::fabs(real->state().v_mps));
+  }
+  const double ratio = worst_m / (tau_s * fastest_mps);
+  print_figure("quasi_static_error_over_tau_times_top_speed", ratio, "", 1.02);
+  EXPECT_LE(ratio, 1.02);
+  EXPECT_GE(ratio, 0.9);  // and the bound is tight: this is the coil's lag, not noise
+  // With the default ratios this coil is integrated (tau is 1e-1 of the tick, not 1e-2); the
+  // limit is tau = 1e-2 tick here, where the same bound is 1e-2 of a tick's travel.
+  EXPECT_FALSE(coil_model(p, averaged(), kTickS).quasi_static);
+  PlantParams at_limit = p;
+  at_limit.inductance_h = 0.99e-2 * kTickS * p.resistance_ohm;
+  EXPECT_TRUE(coil_model(at_limit, averaged(), kTickS).quasi_static);
+  at_limit.inductance_h = 1.01e-2 * kTickS * p.resistance_ohm;
+  EXPECT_FALSE(coil_model(at_limit, averaged(), kTickS).quasi_static);
+  // Under switching PWM the period (50 us at 20 kHz) is the shorter input time scale.
+  at_limit.inductance_h = 0.99e-2 * (1.0 / kPwmHz) * p.resistance_ohm;
+  EXPECT_TRUE(coil_model(at_limit, switching(), kTickS).quasi_static);
+  at_limit.inductance_h = 1.01e-2 * (1.0 / kPwmHz) * p.resistance_ohm;
+  EXPECT_FALSE(coil_model(at_limit, switching(), kTickS).quasi_static);
+  // The default plant's coil (tau 0.56 ms) is always integrated.
+  EXPECT_FALSE(coil_model(default_plant(), averaged(), kTickS).quasi_static);
+}
+
+TEST(FullPlant, MechanicalTimeScaleLimitsTheQuasiStaticCoil) {
+  // Long steps do not make a coil quasi-static: 1 / w_mech (here the damping rate c_eff / m of
+  // the default plant, 68 rad/s, above w = 41 rad/s) caps tau at 1e-3 of it.
+  const PlantParams p = default_plant();
+  const CoilModel coil = coil_model(p, averaged(), 1.0);
+  const double c_eff =
+      p.damping_ns_per_m + p.force_constant_n_per_a * p.back_emf_v_s_per_m / p.resistance_ohm;
+  EXPECT_NEAR(coil.mechanical_s, p.mass_kg / c_eff, 1e-15);
+  PlantParams q = p;
+  q.inductance_h = 0.99e-3 * coil.mechanical_s * p.resistance_ohm;
+  EXPECT_TRUE(coil_model(q, averaged(), 1.0).quasi_static);
+  q.inductance_h = 1.01e-3 * coil.mechanical_s * p.resistance_ohm;
+  EXPECT_FALSE(coil_model(q, averaged(), 1.0).quasi_static);
+}
+
+TEST(FullPlant, WorkJustAboveTheQuasiStaticLimitIsBounded) {
+  // The dearest coil to integrate is the one just too slow to be quasi-static: tau = 1e-2 of the
+  // tick (averaged) or of the PWM period (switching). Its work per tick or per PWM segment is
+  // bounded whatever L: ldm-sim bounds the ticks (2e6) and the PWM edges (1e6) of a run.
+  PlantParams p = default_plant();
+  p.inductance_h = 1.03e-2 * kTickS * p.resistance_ohm;
+  const int ticks = 1000;
+  const auto avg = run_staged(p, averaged(), ticks);
+  const double per_tick = static_cast<double>(avg->work().steps) / ticks;
+  print_figure("full_plant_steps_per_tick_at_the_quasi_static_limit", per_tick, "steps", 40);
+  EXPECT_LE(per_tick, 40.0);
+
+  p.inductance_h = 1.03e-2 * (1.0 / kPwmHz) * p.resistance_ohm;
+  const auto sw = run_staged(p, switching(), 200);
+  const double per_segment = static_cast<double>(sw->work().steps) / static_cast<double>(sw->work().segments);
+  print_figure("full_plant_steps_per_pwm_segment_at_the_quasi_static_limit", per_segment, "steps", 120);
+  EXPECT_LE(per_segment, 120.0);
+  EXPECT_EQ(sw->work().segments, 2u * 200u * 2u);  // two PWM periods per tick, two segments each
+}
+
 // ---- Interface contract ---------------------------------------------------------------
 
 TEST(FullPlant, ResetForgetsHistory) {
@@ -457,6 +594,9 @@ TEST(FullPlant, RejectsBadArguments) {
   EXPECT_THROW(make_full_plant(p, {PwmModel::switching, 0.0, 1e-8, 1e-12}), std::invalid_argument);
   EXPECT_THROW(make_full_plant(p, {PwmModel::averaged, kPwmHz, 0.0, 1e-12}), std::invalid_argument);
   EXPECT_THROW(make_full_plant(p, {PwmModel::averaged, kPwmHz, 1e-8, -1.0}), std::invalid_argument);
+  EXPECT_THROW(make_full_plant(p, {PwmModel::averaged, kPwmHz, 1e-8, 1e-12, -1e-3}), std::invalid_argument);
+  EXPECT_THROW(make_full_plant(p, {PwmModel::averaged, kPwmHz, 1e-8, 1e-12, 1e-3, 1.0}),
+               std::invalid_argument);
   auto plant = make_full_plant(p, averaged());
   EXPECT_THROW(plant->reset({p.stop_high_m + 1e-6, 0.0, 0.0}), std::invalid_argument);
   plant->reset({});

@@ -69,6 +69,31 @@ const BadInput kBadInputs[] = {
     {"PlantOutsideFirmwareRange", {"--target-mm", "1", "--stiffness", "1e6"}, "natural frequency"},
     {"MissingPlantFile", {"--target-mm", "10", "--plant", "/nonexistent/plant.toml"}, "--plant"},
     {"PaperWithPlantFlag", {"--mass", "0.02", "paper"}, "paper"},
+    // A duty limit in (0, 100] % that rounds to 0 in Q16 is refused by every kind alike (dual
+    // used to play 0 %, optimal to blame the planner), and so is a stage duty.
+    {"DutyMaxRoundsToZero", {"--target-mm", "0", "--duty-max", "1e-9"}, "--duty-max: 1e-09 % rounds to 0 in"},
+    {"DualDutyMaxRoundsToZero",
+     {"--profile", "dual", "--target-mm", "0", "--duty-max", "0.0001"},
+     "--duty-max: 0.0001 % rounds to 0 in"},
+    {"OptimalDutyMaxRoundsToZero",
+     {"--profile", "optimal", "--target-mm", "0", "--duty-max", "0.0001"},
+     "--duty-max: 0.0001 % rounds to 0 in"},
+    {"StageDutyRoundsToZero", {"--stages", "0.0001:10,15"}, "stage 1: duty 0.0001 % rounds to 0"},
+    // A run too long by default is blamed on what made it long, not on --duration-ms.
+    {"MovesMakeTheRunTooLong", {"--moves", "199999.9:10"}, "--moves: the run would last 200249.9 ms"},
+    {"StagesMakeTheRunTooLong", {"--stages", "55:400000000,15"}, "--stages: the run would last 400000250 ms"},
+    {"T1MakesTheRunTooLong",
+     {"--profile", "dual", "--t1-ms", "400000", "--target-mm", "10"},
+     "--t1-ms: the run would last 400250 ms"},
+    {"DurationOneTickBeyondTheLimit",
+     {"--duration-ms", "200000.1", "--target-mm", "10"},
+     "--duration-ms: 200000.1 ms is 2000001 ticks, beyond the limit of 2000000 ticks"},
+    {"PlantIsADirectory", {"--target-mm", "10", "--plant", "/"}, "--plant /: is a directory"},
+    {"PlantIsADevice", {"--target-mm", "10", "--plant", "/dev/zero"}, "--plant /dev/zero: is a device"},
+    // Switching PWM integrates every edge: at most 1e6 per run (this is 1.2e6).
+    {"SwitchingBeyondTheEdgeBound",
+     {"--pwm-model", "switching", "--pwm-hz", "1e6", "--duration-ms", "600", "--target-mm", "10"},
+     "1200000 PWM edges to integrate (2 per period at 1000000 Hz for 600 ms), beyond the bound of 1000000"},
 };
 
 INSTANTIATE_TEST_SUITE_P(Cli, RejectsBadInput, testing::ValuesIn(kBadInputs), case_name);
@@ -99,6 +124,14 @@ TEST_F(PlantFile, UnknownTableIsRejected) { expect_rejected("[plantt]\nmass_kg =
 TEST_F(PlantFile, NonNumberIsRejected) { expect_rejected("[plant]\nmass_kg = \"heavy\"\n", "mass_kg"); }
 TEST_F(PlantFile, OutOfRangeValueIsRejected) {
   expect_rejected("[plant]\nresistance_ohm = 0\n", "resistance_ohm");
+}
+TEST_F(PlantFile, EmptyFileIsRejectedAsEmpty) { expect_rejected("", "empty file"); }
+TEST_F(PlantFile, FileWithoutThePlantTableSaysSo) { expect_rejected("# nothing\n", "no [plant] table"); }
+
+TEST_F(PlantFile, DirectoryIsRejectedAsADirectory) {
+  const CliResult r = run_sim({"--plant", dir_.path().string(), "--target-mm", "10"});
+  EXPECT_EQ(r.status, 2) << r.err;
+  EXPECT_NE(r.err.find("is a directory"), std::string::npos) << r.err;
 }
 
 TEST_F(PlantFile, ValuesReachTheRunAndFlagsOverrideThem) {

@@ -1,7 +1,9 @@
 // The full plant: coil inductance, back-EMF, Coulomb friction with stiction, inelastic end
 // stops, and averaged or switching (sign-magnitude, slow-decay) PWM. Integrated by an
 // error-controlled Dormand-Prince 5(4) method that restarts at every discontinuity: PWM edges,
-// velocity reversals, stop impacts and breakaway from stiction.
+// velocity reversals, stop impacts and breakaway from stiction. A coil whose time constant is far
+// below every other time scale is quasi-static (coil_model): its current is then algebraic, so
+// the work does not grow as 1 / L.
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -40,8 +42,10 @@ constexpr double kMinStepS = 1e-15;
 // g(y(h)) > 0. y(theta h) comes from re-taking the step from y0 with the shorter length, which
 // is at least as accurate as the accepted step. Illinois regula falsi, with a bisection every
 // few iterations as a guarantee; returns the bracket's far end, where the event has happened.
+// Each trial step adds one to `steps`.
 template <class Rhs, class G>
-double locate_event(const Rhs& f, const G& g, const State& y0, const State& k1, double h, double g_end) {
+double locate_event(const Rhs& f, const G& g, const State& y0, const State& k1, double h, double g_end,
+                    std::uint64_t& steps) {
   double a = 0.0;
   double ga = g(y0);
   double b = 1.0;
@@ -50,6 +54,7 @@ double locate_event(const Rhs& f, const G& g, const State& y0, const State& k1, 
   for (int iteration = 0; iteration < 200 && b - a > 1e-12; ++iteration) {
     double theta = iteration % 8 == 7 ? 0.5 * (a + b) : (a * gb - b * ga) / (gb - ga);
     if (!(theta > a && theta < b)) theta = 0.5 * (a + b);
+    ++steps;
     const double g_theta = g(detail::dormand_prince_step(f, y0, k1, theta * h).y);
     if (g_theta > 0.0) {
       b = theta;
@@ -66,6 +71,14 @@ double locate_event(const Rhs& f, const G& g, const State& y0, const State& k1, 
   return b;
 }
 
+// The fastest mechanical rate: w, or the damping rate (c + Kf Ke / R) / m of an overdamped coil,
+// which bounds its fast pole w (zeta + sqrt(zeta^2 - 1)) < 2 zeta w.
+double mechanical_rate_rad_s(const PlantParams& p) {
+  const double damping_ns_per_m =
+      p.damping_ns_per_m + p.force_constant_n_per_a * p.back_emf_v_s_per_m / p.resistance_ohm;
+  return std::max(p.natural_frequency_rad_s(), damping_ns_per_m / p.mass_kg);
+}
+
 class FullPlant final : public Plant {
  public:
   FullPlant(const PlantParams& params, const FullModelOptions& options)
@@ -78,7 +91,8 @@ class FullPlant final : public Plant {
     abs_tol_ = {options.abs_tol_m, options.abs_tol_m * params.natural_frequency_rad_s(),
                 options.abs_tol_m * params.stiffness_n_per_m / params.force_constant_n_per_a};
     initial_step_s_ = 0.01 / params.natural_frequency_rad_s();
-    if (!instant_current_) {
+    // The first step must resolve the current's rise unless the coil is quasi-static anyway.
+    if (!coil_model(params, options, 0.0).quasi_static) {
       initial_step_s_ = std::min(initial_step_s_, 0.1 * params.inductance_h / params.resistance_ohm);
     }
     step_s_ = initial_step_s_;
@@ -94,6 +108,7 @@ class FullPlant final : public Plant {
     }
     y_ = {state.x_m, state.v_mps, state.current_a};
     time_s_ = 0.0;
+    work_ = {};
     // A reset plant must not remember its history, not even the integrator's step size.
     step_s_ = initial_step_s_;
   }
@@ -101,6 +116,8 @@ class FullPlant final : public Plant {
   void advance(double dt_s, double duty) override {
     detail::require_valid_step(dt_s, duty);
     if (dt_s == 0.0) return;
+    // Decided per step: the duty may change at its end, so dt_s is one of the time scales.
+    instant_current_ = coil_model(p_, options_, dt_s).quasi_static;
     const double end_s = time_s_ + dt_s;
     const double magnitude = std::fabs(duty);
     if (options_.pwm_model == PwmModel::averaged || magnitude == 0.0 || magnitude == 1.0) {
@@ -113,6 +130,7 @@ class FullPlant final : public Plant {
 
   PlantState state() const override { return {y_[kX], y_[kV], y_[kI]}; }
   double time_s() const override { return time_s_; }
+  PlantWork work() const override { return work_; }
 
  private:
   // Sign-magnitude drive with slow decay: each period (aligned to t = 0) starts ON at
@@ -126,6 +144,8 @@ class FullPlant final : public Plant {
     const double snap_s = 1e-9 * period_s;
     double t_s = start_s;
     while (t_s < end_s) {
+      // Likewise a step that ends a rounding error past an edge ends at that edge.
+      if (t_s > start_s && end_s - t_s <= snap_s) break;
       const double period_start_s = std::floor((t_s + snap_s) / period_s) * period_s;
       const double on_end_s = period_start_s + on_s;
       const bool on = t_s + snap_s < on_end_s;
@@ -138,6 +158,7 @@ class FullPlant final : public Plant {
 
   // Integrates over a segment of constant coil voltage, through any number of events.
   void run_segment(double duration_s, double coil_v) {
+    ++work_.segments;
     double elapsed_s = 0.0;
     for (int events = 0;; ++events) {
       if (events > kMaxEventsPerSegment) {
@@ -201,6 +222,7 @@ class FullPlant final : public Plant {
       // Take the rest of the segment when it is nearly within reach rather than leave a sliver.
       const bool last = step_s_ * 1.01 >= remaining_s;
       const double h_s = last ? remaining_s : step_s_;
+      ++work_.steps;
       const auto step = detail::dormand_prince_step(f, y_, k1, h_s);
       const double error = error_norm(y_, step);
       if (std::isnan(error)) throw std::runtime_error("full plant: state became non-finite");
@@ -217,7 +239,7 @@ class FullPlant final : public Plant {
         const auto g = [&](const State& y) { return event_value(event, y, mode, coil_v); };
         const double g_end = g(step.y);
         if (g_end > 0.0) {
-          const double theta = locate_event(f, g, y_, k1, h_s, g_end);
+          const double theta = locate_event(f, g, y_, k1, h_s, g_end, work_.steps);
           if (theta < first_theta) {
             first_theta = theta;
             first = event;
@@ -225,6 +247,7 @@ class FullPlant final : public Plant {
         }
       }
       if (first_theta <= 1.0) {
+        if (first_theta != 1.0) ++work_.steps;
         y_ = first_theta == 1.0 ? step.y : detail::dormand_prince_step(f, y_, k1, first_theta * h_s).y;
         elapsed_s = std::min(duration_s, elapsed_s + first_theta * h_s);
         if (first_theta == 1.0 && last) elapsed_s = duration_s;
@@ -315,16 +338,30 @@ class FullPlant final : public Plant {
 
   PlantParams p_;
   FullModelOptions options_;
-  bool instant_current_;  // inductance 0: current is algebraic, not a state
+  bool instant_current_;  // this step's current is algebraic, not a state (coil_model)
   double max_step_s_;     // a fraction of the natural period, so no event hides inside a step
   State abs_tol_{};
   double initial_step_s_ = 0.0;
   double step_s_ = 0.0;  // the step the error control last asked for, kept across segments
   State y_{};
   double time_s_ = 0.0;
+  PlantWork work_{};
 };
 
 }  // namespace
+
+CoilModel coil_model(const PlantParams& params, const FullModelOptions& options, double dt_s) {
+  CoilModel m;
+  m.tau_s = params.inductance_h / params.resistance_ohm;
+  m.mechanical_s = 1.0 / mechanical_rate_rad_s(params);
+  m.input_s = std::numeric_limits<double>::infinity();
+  if (options.pwm_model == PwmModel::switching) m.input_s = 1.0 / options.pwm_hz;
+  if (dt_s > 0.0) m.input_s = std::min(m.input_s, dt_s);
+  m.quasi_static =
+      params.inductance_h == 0.0 || (m.tau_s <= options.quasi_static_mechanical_ratio * m.mechanical_s &&
+                                     m.tau_s <= options.quasi_static_input_ratio * m.input_s);
+  return m;
+}
 
 std::unique_ptr<Plant> make_full_plant(const PlantParams& params, const FullModelOptions& options) {
   detail::require_valid(params);
@@ -335,6 +372,10 @@ std::unique_ptr<Plant> make_full_plant(const PlantParams& params, const FullMode
   if (!std::isfinite(options.rel_tol) || options.rel_tol <= 0.0 || !std::isfinite(options.abs_tol_m) ||
       options.abs_tol_m <= 0.0) {
     throw std::invalid_argument("full plant: rel_tol and abs_tol_m must be > 0");
+  }
+  if (!(options.quasi_static_mechanical_ratio >= 0.0 && options.quasi_static_mechanical_ratio < 1.0) ||
+      !(options.quasi_static_input_ratio >= 0.0 && options.quasi_static_input_ratio < 1.0)) {
+    throw std::invalid_argument("full plant: the quasi-static ratios must be in [0, 1)");
   }
   return std::make_unique<FullPlant>(params, options);
 }

@@ -3,6 +3,7 @@
 #include <cstdio>
 #include <exception>
 #include <iostream>
+#include <new>
 
 #include "ldm/sim/runner.hpp"
 #include "options.hpp"
@@ -11,13 +12,28 @@
 
 namespace {
 
+// Flushes stdout: a failed write (a full disk, a closed descriptor) is a runtime failure, status
+// 1. The paper's report is printed through both C stdio and std::cout, so both are checked.
+int flushed_stdout(int status) {
+  std::cout.flush();
+  const bool written = std::fflush(stdout) == 0 && std::ferror(stdout) == 0;
+  if (!std::cout || !written) {
+    std::cerr << "ldm-sim: cannot write to stdout\n";
+    return 1;
+  }
+  return status;
+}
+
 int simulate(const ldm::sim::cli::SimOptions& options) {
   namespace cli = ldm::sim::cli;
   const ldm::sim::RunResult result = ldm::sim::run(options.run);
-  // The runner rejects only what the input asks for (a target the planner cannot reach, ...).
+  // The runner tells a breakdown of the run (the plant model's numerics, memory) from what the
+  // input asks for that cannot be done (a target the planner cannot reach, ...).
   if (!result.ok()) {
-    std::cerr << "ldm-sim: " << result.error << "\n";
-    return 2;
+    // The runner passes on the what() of a failure; std::bad_alloc's is no sentence.
+    const bool out_of_memory = result.runtime_failure && result.error == std::bad_alloc().what();
+    std::cerr << "ldm-sim: " << (out_of_memory ? "out of memory" : result.error) << "\n";
+    return result.runtime_failure ? 1 : 2;
   }
   if (!options.csv_path.empty()) {
     if (auto bad = cli::write_csv(options.csv_path, result.samples)) {
@@ -32,12 +48,7 @@ int simulate(const ldm::sim::cli::SimOptions& options) {
     std::cout << cli::summary_text(options, result, metrics);
     if (!options.csv_path.empty()) std::cout << "wrote " << options.csv_path << "\n";
   }
-  std::cout.flush();
-  if (!std::cout) {
-    std::cerr << "ldm-sim: cannot write to stdout\n";
-    return 1;
-  }
-  return 0;
+  return flushed_stdout(0);
 }
 
 }  // namespace
@@ -48,14 +59,23 @@ int main(int argc, char** argv) {
     const cli::ParseResult parsed = cli::parse(argc, argv);
     switch (parsed.mode) {
       case cli::Mode::exit:
-        (parsed.exit_status == 0 ? std::cout : std::cerr)
-            << parsed.text << (parsed.exit_status == 0 ? "" : "\n");
-        return parsed.exit_status;
-      case cli::Mode::paper: return cli::run_paper(parsed.paper);
+        if (parsed.exit_status != 0) {
+          std::cerr << parsed.text << "\n";
+          return parsed.exit_status;
+        }
+        std::cout << parsed.text;  // --help, --version
+        return flushed_stdout(0);
+      case cli::Mode::paper: {
+        const int status = cli::run_paper(parsed.paper);
+        return status != 0 ? status : flushed_stdout(0);
+      }
       case cli::Mode::simulate: return simulate(parsed.sim);
     }
+  } catch (const std::bad_alloc&) {
+    std::cerr << "ldm-sim: out of memory\n";
+    return 1;
   } catch (const std::exception& e) {
-    // The plant models throw on a numerical failure (e.g. too many events in one step).
+    // Bad input never gets here (parse() and the runner report it): this is a breakdown.
     std::cerr << "ldm-sim: " << e.what() << "\n";
     return 1;
   }

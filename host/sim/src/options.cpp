@@ -29,11 +29,29 @@ struct Invalid {
 
 [[noreturn]] void fail(std::string message) { throw Invalid{std::move(message)}; }
 
+// Ten significant digits: a message must show the value given (199999.9, not 200000).
 std::string fmt(double value) {
   char text[32];
-  std::snprintf(text, sizeof text, "%g", value);
+  std::snprintf(text, sizeof text, "%.10g", value);
   return text;
 }
+
+// The firmware plays duties in Q16 (65536 = 100 %), rounded to the nearest step as the
+// simulator hands them over; a non-zero duty that rounds to 0 would silently play nothing.
+constexpr double kDutyStepPct = 100.0 / Duty::kOne;
+bool rounds_to_zero(double duty_pct) { return std::lround(std::fabs(duty_pct) / kDutyStepPct) == 0; }
+std::string rounds_to_zero_message(double duty_pct) {
+  char step[32];
+  std::snprintf(step, sizeof step, "%.3g", kDutyStepPct);
+  return fmt(duty_pct) + " % rounds to 0 in the firmware's Q16 duty (steps of 100/65536 = " + step + " %)";
+}
+
+// One sample per tick is kept in memory (and in the CSV).
+constexpr double kMaxTicks = 2e6;
+// Switching PWM integrates every edge (2 per period): at most this many per run. The error
+// control takes 1 to 5 steps per edge with the default coil, and up to about 110 with a coil
+// just above its quasi-static limit (host::coil_model), where L / R is 1e-2 of the PWM period.
+constexpr double kMaxPwmEdges = 1e6;
 
 std::string_view trim(std::string_view s) {
   while (!s.empty() && (s.front() == ' ' || s.front() == '\t')) s.remove_prefix(1);
@@ -145,6 +163,8 @@ std::vector<StageSpec> parse_stages(const std::string& text, double tick_us, dou
     if (std::fabs(*duty_pct) > duty_max * 100.0 + 1e-9)
       fail(where + ": duty " + fmt(*duty_pct) + " % is beyond the duty limit of " + fmt(duty_max * 100.0) +
            " % (see --duty-max)");
+    if (*duty_pct != 0.0 && rounds_to_zero(*duty_pct))
+      fail(where + ": duty " + rounds_to_zero_message(*duty_pct));
     StageSpec s;
     s.duty = *duty_pct / 100.0;
     if (colon == std::string_view::npos) {
@@ -243,6 +263,9 @@ SimOptions build(const Flags& f) {
       was_given(f, "--duty-max") ? number_of("--duty-max", f.duty_max_pct) : host::default_duty_max() * 100.0;
   if (!(duty_max_pct > 0.0 && duty_max_pct <= 100.0))
     fail("--duty-max: must be in (0, 100] % (got " + fmt(duty_max_pct) + ")");
+  // Every kind drives at this limit: one that rounds to 0 would play nothing (or be refused by
+  // the planner), so all kinds refuse it here alike.
+  if (rounds_to_zero(duty_max_pct)) fail("--duty-max: " + rounds_to_zero_message(duty_max_pct));
   c.duty_max = duty_max_pct / 100.0;
 
   if (f.pwm_model == "averaged") {
@@ -253,20 +276,28 @@ SimOptions build(const Flags& f) {
     fail("--pwm-model: must be averaged or switching (got '" + f.pwm_model + "')");
   }
   c.pwm_hz = number_of("--pwm-hz", f.pwm_hz);
-  // The switching model integrates every PWM edge: a bound keeps a run from taking hours.
+  // The switching model integrates every PWM edge: this and the edge bound below keep a run
+  // from taking hours.
   if (!(c.pwm_hz > 0.0 && c.pwm_hz <= 1e6))
     fail("--pwm-hz: must be in (0, 1e6] Hz (got " + fmt(c.pwm_hz) + ")");
 
   // The profile: a paper kind or optimal, or explicit stages.
   const bool stages_given = was_given(f, "--stages");
-  double transient_s = 0.0;  // known length of the stages before the hold, for the run length
+  // What the default run length is made of, in ticks, with the flag that asked for each part.
+  struct Part {
+    std::string flag;
+    double ticks;
+  };
+  std::vector<Part> parts;
   if (stages_given) {
     if (was_given(f, "--profile"))
       fail("--stages: cannot be combined with --profile (the stages are the profile)");
     c.kind = ProfileKind::stages;
     s.profile_name = "stages";
     c.stages = parse_stages(f.stages, tick_us, c.duty_max);
-    for (const StageSpec& st : c.stages) transient_s += st.duration_s;
+    double stage_ticks = 0.0;
+    for (const StageSpec& st : c.stages) stage_ticks += std::round(st.duration_s / c.tick_s);
+    parts.push_back({"--stages", stage_ticks});
   } else {
     c.kind = kind_of(f.profile);
     s.profile_name = f.profile;
@@ -286,7 +317,7 @@ SimOptions build(const Flags& f) {
     const auto idx = static_cast<std::size_t>(i);
     const std::uint32_t ticks = whole_ticks(flag, number_of(flag, *timing_text[idx]), tick_us);
     *timing_s[idx] = ticks * c.tick_s;
-    transient_s += *timing_s[idx];
+    parts.push_back({flag, static_cast<double>(ticks)});
   }
 
   const Limits lim{c.plant.gain_m_per_duty(), c.duty_max, c.plant.stop_low_m, c.plant.stop_high_m};
@@ -316,21 +347,53 @@ SimOptions build(const Flags& f) {
   }
 
   const double last_move_s = c.moves.back().t_s;
+  const double last_move_ticks = std::round(last_move_s / c.tick_s);
+  const std::string tick_limit = "the limit of " + fmt(kMaxTicks) + " ticks (" +
+                                 fmt(kMaxTicks * tick_us * 1e-3) + " ms at " + fmt(tick_us) + " us)";
   if (was_given(f, "--duration-ms")) {
     const double ms = number_of("--duration-ms", f.duration_ms);
     if (!(ms > 0.0)) fail("--duration-ms: must be > 0 ms (got " + fmt(ms) + ")");
+    // Counted as the run counts them (a partial last tick is run whole), from the exact ms
+    // and us: a quotient of seconds would put 200000 ms at 2000000.0000000002 ticks.
+    const double ticks = std::ceil(ms * 1e3 / tick_us - 1e-9);
+    if (ticks > kMaxTicks)
+      fail("--duration-ms: " + fmt(ms) + " ms is " + fmt(ticks) + " ticks, beyond " + tick_limit);
     c.duration_s = ms * 1e-3;
-    if (!(c.duration_s >= last_move_s + c.tick_s))
+    if (!(ticks >= last_move_ticks + 1.0))
       fail("--duration-ms: " + fmt(ms) + " ms ends before the last move command at " +
            fmt(last_move_s * 1e3) + " ms has run a tick");
   } else {
-    c.duration_s = last_move_s + transient_s + kSettleMarginS;
+    // The default length: the last command, the stages it plays, and a margin to settle.
+    double transient_ticks = 0.0;
+    for (const Part& part : parts) transient_ticks += part.ticks;
+    c.duration_s = last_move_s + transient_ticks * c.tick_s + kSettleMarginS;
+    const double ticks = last_move_ticks + transient_ticks + std::ceil(kSettleMarginS * 1e6 / tick_us - 1e-9);
+    if (ticks > kMaxTicks) {
+      // Named after what made it long: --duration-ms was not given.
+      if (was_given(f, "--moves")) parts.insert(parts.begin(), Part{"--moves", last_move_ticks});
+      const auto longest = std::max_element(parts.begin(), parts.end(),
+                                            [](const Part& a, const Part& b) { return a.ticks < b.ticks; });
+      std::string sum;
+      for (const Part& part : parts) {
+        if (part.ticks == 0.0) continue;
+        sum += (part.flag == "--moves" ? "the last move at " : part.flag + " ") +
+               fmt(part.ticks * tick_us * 1e-3) + " ms + ";
+      }
+      fail(longest->flag + ": the run would last " + fmt(c.duration_s * 1e3) + " ms (" + sum +
+           fmt(kSettleMarginS * 1e3) + " ms to settle, the default length without --duration-ms), beyond " +
+           tick_limit);
+    }
   }
-  // One sample per tick is kept in memory (and in the CSV).
-  constexpr double kMaxTicks = 2e6;
-  if (c.duration_s / c.tick_s > kMaxTicks)
-    fail("--duration-ms: at most " + fmt(kMaxTicks) + " ticks (" + fmt(kMaxTicks * tick_us * 1e-3) +
-         " ms at " + fmt(tick_us) + " us)");
+
+  // Switching PWM: every edge is integrated.
+  if (needs_full_model(c) && c.pwm_model == host::PwmModel::switching) {
+    const double edges = 2.0 * c.pwm_hz * c.duration_s;
+    if (edges > kMaxPwmEdges)
+      fail("--pwm-model switching: " + fmt(edges) + " PWM edges to integrate (2 per period at " +
+           fmt(c.pwm_hz) + " Hz for " + fmt(c.duration_s * 1e3) + " ms), beyond the bound of " +
+           fmt(kMaxPwmEdges) +
+           " edges: lower --pwm-hz or the run's length (--duration-ms), or use --pwm-model averaged");
+  }
 
   if (was_given(f, "--csv") && f.csv.empty()) fail("--csv: empty file name");
   s.csv_path = f.csv;
@@ -359,8 +422,14 @@ limit for t2, drive again for t3, then hold at target/gain; optimal is the time-
   stop_low_m, stop_high_m; missing keys keep the default plant's value; flags override the file.
 The ideal model runs when inductance, back-EMF and friction are 0 and PWM is averaged, otherwise
 the full model: the default plant has all three (add --inductance 0 --back-emf 0 --friction 0 for
-the paper's ideal model). Default run length: 250 ms after the last command plus the stages' length.
-Exit status: 0 ok, 1 runtime failure (e.g. cannot write the CSV), 2 bad input.
+the paper's ideal model). A coil whose L/R is at most 1e-2 of the tick (and of the PWM period under
+switching PWM) and 1e-3 of the mechanical time constant is quasi-static: its current follows the
+voltage at once, which moves the coil by at most L/R x its top speed (the summary says so).
+Duties are played in steps of 100/65536 %: a duty limit or stage duty that rounds to 0 is refused.
+Default run length: 250 ms after the last command plus the stages' length; at most 2e6 ticks, and
+under switching PWM at most 1e6 PWM edges (2 per period: 25 s at 20 kHz).
+Exit status: 0 ok, 1 runtime failure (cannot write the CSV or stdout, a numerical breakdown of the
+plant model, out of memory), 2 bad input.
 Examples:
   ldm-sim --target-mm 10 --json
   ldm-sim --profile quadruple --t1-ms 20 --t2-ms 8 --t3-ms 2 --target-mm 10 --csv quad.csv
@@ -423,7 +492,10 @@ ParseResult parse(int argc, const char* const* argv) {
   CLI::App* paper = app.add_subcommand(
       "paper",
       "Reproduce the paper: Table 1 side by side, the fit, the optimal profile, Figures 8-11 as PNG");
-  paper->add_option("--out", f.out_dir, "output directory for CSVs and PNGs (default paper-out)")
+  paper
+      ->add_option(
+          "--out", f.out_dir,
+          "output directory for CSVs and PNGs (default paper-out; created if missing, not its parents)")
       ->type_name("DIR");
   paper->footer(
       "\nRuns the default plant with the default duty limit: Table 1 (paper vs ours, ideal model), the fit\n"

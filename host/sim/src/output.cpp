@@ -1,6 +1,7 @@
 // ldm-sim's outputs: CSV of the samples, metrics of the last move, JSON report and summary.
 #include "output.hpp"
 
+#include <algorithm>
 #include <cerrno>
 #include <cmath>
 #include <cstdio>
@@ -33,6 +34,28 @@ std::string pct_or(double pct) { return std::isfinite(pct) ? format("%.2f %%", p
 const char* pwm_name(host::PwmModel m) { return m == host::PwmModel::switching ? "switching" : "averaged"; }
 
 }  // namespace
+
+CoilReport coil_report(const RunConfig& config, const RunResult& result) {
+  CoilReport r;
+  if (config.plant.inductance_h == 0.0) return r;
+  // The options the runner gives the full plant, which it advances one tick at a time.
+  host::FullModelOptions options;
+  options.pwm_model = config.pwm_model;
+  options.pwm_hz = config.pwm_hz;
+  const host::CoilModel coil = host::coil_model(config.plant, options, config.tick_s);
+  r.model = coil.quasi_static ? "quasi-static" : "integrated";
+  r.tau_s = coil.tau_s;
+  if (coil.quasi_static) {
+    double fastest_mps = 0.0;
+    for (const Sample& s : result.samples) fastest_mps = std::max(fastest_mps, std::fabs(s.v_mps));
+    r.lag_bound_m = coil.tau_s * fastest_mps;
+    r.mechanical_s = coil.mechanical_s;
+    r.input_s = coil.input_s;
+    r.mechanical_ratio = options.quasi_static_mechanical_ratio;
+    r.input_ratio = options.quasi_static_input_ratio;
+  }
+  return r;
+}
 
 host::StepMetrics last_move_metrics(const RunResult& result) {
   const double nan = std::nan("");
@@ -87,6 +110,7 @@ nlohmann::json json_report(const SimOptions& options, const RunResult& result,
   j["target_m"] = last ? last->target_m : 0.0;
   j["start_m"] = last ? last->start_m : c.from_m;
   j["command_t_s"] = last ? last->t_s : 0.0;
+  j["play_t_s"] = last ? last->play_s : 0.0;  // its first stage: the application's lead later
   j["final_x_m"] = result.samples.empty() ? 0.0 : result.samples.back().x_m;
   j["profile"] = options.profile_name;
   j["model"] = needs_full_model(c) ? "full" : "ideal";
@@ -95,9 +119,14 @@ nlohmann::json json_report(const SimOptions& options, const RunResult& result,
   j["duty_max_pct"] = c.duty_max * 100.0;
   j["tick_s"] = c.tick_s;
   j["duration_s"] = c.duration_s;
+  const CoilReport coil = coil_report(c, result);
+  j["current_model"] = coil.model;
+  j["coil_tau_s"] = coil.tau_s;
+  j["quasi_static_bound_m"] = number_or_null(coil.lag_bound_m);
   nlohmann::json moves = nlohmann::json::array();
   for (const PlayedProfile& p : result.profiles) {
     moves.push_back({{"t_s", p.t_s},
+                     {"play_t_s", p.play_s},
                      {"start_m", p.start_m},
                      {"target_m", p.target_m},
                      {"stages", stages_json(p.stages)}});
@@ -149,6 +178,16 @@ std::string summary_text(const SimOptions& options, const RunResult& result,
          pct_or(metrics.overshoot_pct) + ", reverse " + pct_or(metrics.reverse_pct) +
          ", steady-state error " + pct_or(metrics.steady_state_error_pct) + "\n";
   if (!result.samples.empty()) out += format("final position %.4f mm\n", result.samples.back().x_m * 1e3);
+  const CoilReport coil = coil_report(c, result);
+  if (std::string(coil.model) == "quasi-static") {
+    const bool pwm_period = c.pwm_model == host::PwmModel::switching && coil.input_s < c.tick_s;
+    out += "coil current quasi-static: L/R = " + format("%.3g s", coil.tau_s) + " is at most " +
+           format("%g", coil.input_ratio) + " x the " + (pwm_period ? "PWM period" : "tick") + " (" +
+           format("%g us", coil.input_s * 1e6) + ") and " + format("%g", coil.mechanical_ratio) +
+           " x the mechanical time 1/w_mech (" + format("%.3g ms", coil.mechanical_s * 1e3) +
+           "); ignoring its lag moves the coil by at most L/R x top speed = " +
+           format("%.3g mm", coil.lag_bound_m * 1e3) + "\n";
+  }
   return out;
 }
 

@@ -3,6 +3,7 @@
 #pragma once
 
 #include <filesystem>
+#include <limits>
 #include <nlohmann/json.hpp>
 #include <optional>
 #include <span>
@@ -20,6 +21,18 @@ host::StepMetrics last_move_metrics(const RunResult& result);
 
 // Writes `t_s,x_m,v_mps,duty,current_a`, one row per sample. The reason on failure.
 std::optional<std::string> write_csv(const std::filesystem::path& path, std::span<const Sample> samples);
+
+// How the run's plant treated the coil current: "instant" (L = 0), "quasi-static" (L / R far
+// below the other time scales: host::coil_model) or "integrated"; for quasi-static, the bound on
+// what ignoring the coil's lag moved the coil, L / R x the top speed of the run.
+struct CoilReport {
+  const char* model = "instant";
+  double tau_s = 0.0;
+  double lag_bound_m = std::numeric_limits<double>::quiet_NaN();
+  double mechanical_s = 0.0, input_s = 0.0;          // the time scales compared with L / R
+  double mechanical_ratio = 0.0, input_ratio = 0.0;  // and the fractions of them allowed
+};
+CoilReport coil_report(const RunConfig& config, const RunResult& result);
 
 // Stages as [{"duty_pct", "duration_s"}], the hold last with duration 0.
 nlohmann::json stages_json(const std::vector<StageSpec>& stages);

@@ -18,6 +18,7 @@
 #include <iostream>
 #include <map>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -268,9 +269,38 @@ nlohmann::json metrics_json(const host::StepMetrics& m) {
           {"steady_state_error_pct", num(m.steady_state_error_pct)}};
 }
 
+// Whether the output folder must be created: it may exist (as a folder), or be missing with its
+// parent present; missing parents are not created, so a mistyped path grows no tree of folders.
+// The reason on failure.
+std::optional<std::string> check_out_dir(const std::filesystem::path& out_dir, bool& create) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  create = false;
+  if (fs::exists(out_dir, ec)) {
+    if (fs::is_directory(out_dir, ec)) return std::nullopt;
+    return "--out " + out_dir.string() + " exists and is not a directory";
+  }
+  // "a/b/" names the folder b.
+  const fs::path target = out_dir.has_filename() ? out_dir : out_dir.parent_path();
+  fs::path parent = target.parent_path();
+  if (parent.empty()) parent = ".";
+  if (!fs::exists(parent, ec))
+    return "cannot create " + out_dir.string() + ": its parent " + parent.string() +
+           " does not exist (only the last folder of --out is created)";
+  if (!fs::is_directory(parent, ec))
+    return "cannot create " + out_dir.string() + ": its parent " + parent.string() + " is not a directory";
+  create = true;
+  return std::nullopt;
+}
+
 }  // namespace
 
 int run_paper(const PaperOptions& options) {
+  bool create_out_dir = false;
+  if (auto bad = check_out_dir(options.out_dir, create_out_dir)) {
+    std::cerr << "ldm-sim: paper: " << *bad << "\n";
+    return 1;
+  }
   // Check for matplotlib first: without it the reproduction is incomplete, so do nothing.
   const std::string python = find_python();
   if (spawn_and_wait({python, "-c", "import matplotlib"}, true) != 0) {
@@ -284,10 +314,14 @@ int run_paper(const PaperOptions& options) {
     return 1;
   }
   std::error_code ec;
-  std::filesystem::create_directories(options.out_dir, ec);
-  if (ec) {
-    std::cerr << "ldm-sim: paper: cannot create " << options.out_dir.string() << ": " << ec.message() << "\n";
-    return 1;
+  if (create_out_dir) {
+    std::filesystem::create_directory(options.out_dir, ec);
+    if (ec) {
+      std::cerr << "ldm-sim: paper: cannot create " << options.out_dir.string() << ": " << ec.message()
+                << "\n";
+      return 1;
+    }
+    std::printf("created the directory %s\n", options.out_dir.string().c_str());
   }
 
   const host::PlantParams plant = host::default_plant();

@@ -1,11 +1,16 @@
 // Reads ldm-sim's TOML plant file and holds the table of plant parameters shared with the flags.
 #include "plant_file.hpp"
 
+#include <fcntl.h>
+#include <sys/stat.h>
 #include <toml++/toml.h>
+#include <unistd.h>
 
 #include <array>
+#include <cerrno>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <sstream>
 
 namespace ldm::sim::cli {
@@ -40,6 +45,39 @@ std::string format_value(double value) {
   return text;
 }
 
+// A plant file is a few hundred bytes; anything past this is not one (and /dev/zero never ends).
+constexpr std::size_t kMaxFileBytes = 1 << 20;
+
+// The whole text of the file at `path` into `text`, or why it cannot be a plant file. Pipes
+// (`--plant <(...)`) are read like files; directories and devices are refused by name.
+std::optional<std::string> read_text(const std::string& path, std::string& text) {
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC | O_NOCTTY);
+  if (fd < 0) return std::string("cannot open: ") + std::strerror(errno);
+  struct Closer {
+    int fd;
+    ~Closer() { ::close(fd); }
+  } closer{fd};
+  struct stat info {};
+  if (::fstat(fd, &info) != 0) return std::string("cannot read: ") + std::strerror(errno);
+  if (S_ISDIR(info.st_mode)) return "is a directory, not a plant file";
+  if (S_ISCHR(info.st_mode) || S_ISBLK(info.st_mode)) return "is a device, not a plant file";
+  if (S_ISSOCK(info.st_mode)) return "is a socket, not a plant file";
+  text.clear();
+  char buffer[4096];
+  for (;;) {
+    const ssize_t n = ::read(fd, buffer, sizeof buffer);
+    if (n < 0) {
+      if (errno == EINTR) continue;
+      return std::string("cannot read: ") + std::strerror(errno);
+    }
+    if (n == 0) break;
+    text.append(buffer, static_cast<std::size_t>(n));
+    if (text.size() > kMaxFileBytes) return "larger than 1 MiB, not a plant file";
+  }
+  if (text.find('\0') != std::string::npos) return "contains NUL bytes, not a TOML text file";
+  return std::nullopt;
+}
+
 std::string describe(const toml::source_region& where) {
   std::ostringstream os;
   os << "line " << where.begin.line;
@@ -67,11 +105,12 @@ std::optional<std::string> check_plant_value(const PlantField& field, double val
 }
 
 std::optional<std::string> read_plant_file(const std::string& path, host::PlantParams& plant) {
+  std::string text;
+  if (auto bad = read_text(path, text)) return bad;
   toml::table doc;
   try {
-    doc = toml::parse_file(path);
+    doc = toml::parse(text, path);
   } catch (const toml::parse_error& e) {
-    // toml++ reports an unreadable file the same way, with no position.
     std::string what{e.description()};
     if (e.source().begin.line > 0) what = describe(e.source()) + ": " + what;
     return what;
@@ -85,7 +124,8 @@ std::optional<std::string> read_plant_file(const std::string& path, host::PlantP
   const toml::table* table = doc["plant"].as_table();
   if (table == nullptr) {
     if (doc.contains("plant")) return "'plant' must be a table ([plant])";
-    return "no [plant] table";
+    return text.find_first_not_of(" \t\r\n") == std::string::npos ? "empty file (expected a [plant] table)"
+                                                                  : "no [plant] table";
   }
   host::PlantParams read = plant;
   for (const auto& [name, node] : *table) {

@@ -29,8 +29,9 @@ std::span<const PlantField> plant_fields();
 std::optional<std::string> check_plant_value(const PlantField& field, double value);
 
 // Reads the [plant] table of a TOML file over `plant` (keys it does not give keep their value).
-// Returns a one-line message naming the problem (unreadable or malformed file, unknown table or
-// key, a value that is not a number or is out of range), or nothing on success.
+// Returns a one-line message naming the problem (unreadable, empty or malformed file; a directory,
+// a device or over 1 MiB; unknown table or key; a value that is not a number or is out of
+// range), or nothing on success. Pipes are read like files.
 std::optional<std::string> read_plant_file(const std::string& path, host::PlantParams& plant);
 
 }  // namespace ldm::sim::cli

@@ -2,6 +2,7 @@
 // It shares no code with the firmware's planner or estimator.
 #pragma once
 
+#include <cstdint>
 #include <memory>
 #include <optional>
 #include <string>
@@ -51,6 +52,13 @@ struct PlantState {
   double current_a = 0.0;
 };
 
+// Work a plant has done since its last reset, in deterministic counts (budgets are checked on
+// these, never on seconds).
+struct PlantWork {
+  std::uint64_t steps = 0;     // integrator steps computed: accepted, rejected, event location
+  std::uint64_t segments = 0;  // constant-voltage segments integrated (PWM edges split a step)
+};
+
 // A plant advanced by the caller with a duty held constant over each step.
 class Plant {
  public:
@@ -60,7 +68,8 @@ class Plant {
   // nothing; throws std::invalid_argument for dt_s < 0, a non-finite value or |duty| > 1.
   virtual void advance(double dt_s, double duty) = 0;
   virtual PlantState state() const = 0;
-  virtual double time_s() const = 0;  // time advanced since the last reset
+  virtual double time_s() const = 0;             // time advanced since the last reset
+  virtual PlantWork work() const { return {}; }  // the ideal plant integrates nothing: zeros
 };
 
 // Ideal model solved exactly (zero-order hold, closed-form matrix exponential), any damping ratio.
@@ -73,12 +82,39 @@ struct FullModelOptions {
   double pwm_hz = 20000.0;  // switching frequency; PWM periods are aligned to t = 0
   double rel_tol = 1e-8;    // error control of the adaptive integrator
   double abs_tol_m = 1e-12;
+  // The coil current is quasi-static over a step (coil_model) when its time constant L / R is
+  // at most mechanical_ratio / w_mech and at most input_ratio times the step and the PWM period;
+  // a ratio of 0 disables it (the current is then always integrated when L > 0).
+  double quasi_static_mechanical_ratio = 1e-3;
+  double quasi_static_input_ratio = 1e-2;
 };
+
+// How the full model treats the coil current over a step of dt_s with the duty held. The coil's
+// time constant tau = L / R is compared with the other time scales:
+//  - the mechanics: 1 / w_mech, w_mech = max(w, (c + Kf Ke / R) / m) the fastest mechanical rate
+//    (back-EMF damping included; an overdamped coil's fast pole is below 2 zeta w);
+//  - the input: dt_s (the duty may change at its end) and, under switching PWM, the PWM period.
+// When tau <= quasi_static_mechanical_ratio / w_mech and tau <= quasi_static_input_ratio *
+// min(dt_s, PWM period), the current is quasi-static, i = (Vcoil - Ke v) / R (the inductance-0
+// model). The real current is that one seen through a first-order lag tau, so ignoring the lag
+// moves the coil by at most about tau * max |v| (exact for Ke = 0 and no friction, to first order
+// otherwise): at most 1e-3 of max |v| / w_mech (the motion's amplitude) and 1e-2 of the distance
+// the coil travels in one step or PWM period, with the default ratios. The current differs only
+// within a few tau of each voltage step: at a sample taken a time s after the last one, by
+// e^(-s / tau) of the jump (e^-100 for a whole step).
+struct CoilModel {
+  double tau_s = 0.0;         // L / R
+  double mechanical_s = 0.0;  // 1 / w_mech
+  double input_s = 0.0;       // min(dt_s, PWM period under switching)
+  bool quasi_static = true;
+};
+CoilModel coil_model(const PlantParams& params, const FullModelOptions& options, double dt_s);
 
 // Full model: inductance, back-EMF, Coulomb friction with stiction, end stops, and either
 // averaged or switching PWM, integrated by an error-controlled Dormand-Prince 5(4) method.
 // Switching is sign-magnitude with slow decay: sign(duty) V for the first |duty| of each period,
-// then 0 V. With inductance 0 the current is algebraic, i = (Vcoil - Ke v) / R. Throws
+// then 0 V. With inductance 0, or an inductance in the quasi-static limit (coil_model), the
+// current is algebraic, i = (Vcoil - Ke v) / R. work() counts the integrator's steps. Throws
 // std::invalid_argument for invalid params or options, and from reset() for a position outside
 // the stops; std::runtime_error if the integration breaks down (non-finite state).
 std::unique_ptr<Plant> make_full_plant(const PlantParams& params, const FullModelOptions& options);

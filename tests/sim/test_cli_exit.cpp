@@ -1,0 +1,124 @@
+// ldm-sim's exit status tells a runtime failure (1: the plant model broke down, out of memory,
+// stdout cannot be written, the paper's output folder cannot be made) from bad input (2), and
+// a value at its documented maximum is accepted.
+#include <fcntl.h>
+#include <gtest/gtest.h>
+#include <sys/resource.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cstdlib>
+#include <filesystem>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "sim_cli.hpp"
+
+namespace ldm::sim::test {
+namespace {
+
+// Like run_sim, with stdout sent to `stdout_path` (e.g. /dev/full) and, when address_limit is
+// not 0, the child's address space limited to that many bytes.
+CliResult run_sim_to(const std::vector<std::string>& args, const std::string& stdout_path,
+                     rlim_t address_limit = 0) {
+  TempDir dir;
+  const std::string out_path = stdout_path.empty() ? (dir / "stdout").string() : stdout_path;
+  const std::string err_path = (dir / "stderr").string();
+  std::vector<std::string> argv_text{LDM_SIM_EXE};
+  argv_text.insert(argv_text.end(), args.begin(), args.end());
+  std::vector<char*> argv;
+  for (std::string& a : argv_text) argv.push_back(a.data());
+  argv.push_back(nullptr);
+  const pid_t pid = fork();
+  if (pid < 0) throw std::runtime_error("fork failed");
+  if (pid == 0) {
+    // The child: only async-signal-safe calls until exec.
+    const int out = open(out_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    const int err = open(err_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    if (out < 0 || err < 0 || dup2(out, STDOUT_FILENO) < 0 || dup2(err, STDERR_FILENO) < 0) _exit(126);
+    if (address_limit != 0) {
+      const rlimit limit{address_limit, address_limit};
+      if (setrlimit(RLIMIT_AS, &limit) != 0) _exit(126);
+    }
+    execv(argv[0], argv.data());
+    _exit(127);
+  }
+  int status = 0;
+  while (waitpid(pid, &status, 0) < 0) {
+    if (errno != EINTR) throw std::runtime_error("waitpid failed");
+  }
+  CliResult r;
+  r.status = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + (WIFSIGNALED(status) ? WTERMSIG(status) : 0);
+  if (stdout_path.empty()) r.out = read_text(out_path);
+  r.err = read_text(err_path);
+  return r;
+}
+
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+constexpr bool kSanitized = true;  // the sanitizers reserve terabytes of address space
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer) || __has_feature(thread_sanitizer)
+constexpr bool kSanitized = true;
+#else
+constexpr bool kSanitized = false;
+#endif
+#else
+constexpr bool kSanitized = false;
+#endif
+
+void expect_one_line_runtime_failure(const CliResult& r, const char* mentions) {
+  EXPECT_EQ(r.status, 1) << r.err;
+  EXPECT_EQ(line_count(r.err), 1) << r.err;
+  EXPECT_EQ(r.err.rfind("ldm-sim: ", 0), 0u) << r.err;
+  EXPECT_NE(r.err.find(mentions), std::string::npos)
+      << "message should mention '" << mentions << "': " << r.err;
+}
+
+TEST(CliExitStatus, PlantModelBreakdownExitsOne) {
+  // A valid plant whose coil equation overflows a double (supply 1e306 V, the force constant
+  // keeping the default gain): the full model's integration breaks down, which is not bad input.
+  const CliResult r = run_sim({"--supply", "1e306", "--force-constant", "4.09e-306", "--target-mm", "10"});
+  expect_one_line_runtime_failure(r, "full plant: state became non-finite");
+  EXPECT_EQ(r.out, "");
+}
+
+TEST(CliExitStatus, OutOfMemoryExitsOne) {
+  if (kSanitized) GTEST_SKIP() << "an address-space limit cannot be set under the sanitizers";
+  // 2e6 ticks keep 2e6 samples (80 MB) in memory: more than 64 MB of address space allows.
+  const CliResult r = run_sim_to({"--duration-ms", "200000", "--target-mm", "10", "--inductance", "0",
+                                  "--back-emf", "0", "--friction", "0"},
+                                 "", rlim_t{64} << 20);
+  expect_one_line_runtime_failure(r, "out of memory");
+}
+
+TEST(CliExitStatus, UnwritableStdoutExitsOne) {
+  for (const std::vector<std::string>& args : std::vector<std::vector<std::string>>{
+           {"--help"}, {"--version"}, {"paper", "--help"}, {"--target-mm", "10", "--duration-ms", "20"}}) {
+    const CliResult r = run_sim_to(args, "/dev/full");
+    expect_one_line_runtime_failure(r, "cannot write to stdout");
+  }
+}
+
+TEST(CliExitStatus, DurationAtItsDocumentedMaximumRuns) {
+  // 200000 ms is 2e6 ticks of 100 us, the documented maximum; 200000e-3 / 100e-6 is
+  // 2000000.0000000002 in floating point, which used to be refused.
+  const CliResult r = run_sim({"--duration-ms", "200000", "--target-mm", "10", "--inductance", "0",
+                               "--back-emf", "0", "--friction", "0"});
+  EXPECT_EQ(r.status, 0) << r.err;
+  EXPECT_NE(r.out.find("200000 ms run"), std::string::npos) << r.out;
+}
+
+TEST(CliExitStatus, PaperDoesNotCreateMissingParents) {
+  TempDir dir;
+  const auto out = dir / "missing" / "deeper" / "out";
+  const CliResult r = run_sim({"paper", "--out", out.string()});
+  expect_one_line_runtime_failure(r, "does not exist");
+  EXPECT_NE(r.err.find((dir / "missing" / "deeper").string()), std::string::npos) << r.err;
+  EXPECT_FALSE(std::filesystem::exists(dir / "missing"));
+  EXPECT_EQ(r.out, "");
+}
+
+}  // namespace
+}  // namespace ldm::sim::test
