@@ -4,6 +4,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <nlohmann/json.hpp>
 #include <numbers>
 #include <ostream>
 #include <sstream>
@@ -107,8 +108,8 @@ TEST_P(IdealCsvMatchesClosedForm, AllFourKinds) {
       steps.push_back({t_s, stages[i].duty});
       t_s += stages[i].duration_s;
     }
-    // Long enough to see the transient and part of the hold; at least 50 ms.
-    const double duration_s = std::max(0.05, std::round((t_s + 1.2 * period_s) / kTickS) * kTickS);
+    // Long enough to see the transient and part of the hold (after the lead); at least 50 ms.
+    const double duration_s = std::max(0.05, std::round((t_s + 1.2 * period_s) / kTickS) * kTickS + 0.002);
     const auto csv = dir / ("run" + std::to_string(kind) + ".csv");
     const CliResult r = run_sim({"--mass",
                                  number(kMassKg),
@@ -139,7 +140,15 @@ TEST_P(IdealCsvMatchesClosedForm, AllFourKinds) {
                                  csv.string(),
                                  "--json"});
     ASSERT_EQ(r.status, 0) << list << ": " << r.err;
-    EXPECT_NE(r.out.find("\"model\":\"ideal\""), std::string::npos) << r.out;
+    const nlohmann::json report = nlohmann::json::parse(r.out);
+    EXPECT_EQ(report["model"], "ideal") << r.out;
+    // The stages play from the application's start tick: the lead after the command (t = 0),
+    // as on a board; the closed form is shifted to it.
+    const double play_s = report["play_t_s"].get<double>();
+    EXPECT_NEAR(play_s, std::round(play_s / kTickS) * kTickS, 1e-12) << "not on a tick";
+    EXPECT_GT(play_s, 0.0);
+    EXPECT_LT(play_s, 0.002) << "the lead should be a fraction of a millisecond";
+    for (host::DutyStep& st : steps) st.start_s += play_s;
 
     std::string header;
     const std::vector<Row> rows = parse_csv(read_text(csv), header);

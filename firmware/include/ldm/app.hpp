@@ -202,6 +202,7 @@ class App {
 
   // Main loop: the profile last handed to the scheduler (for tools that report what played).
   const Profile& last_plan() const { return last_plan_; }
+  TickStamp last_plan_start() const { return last_plan_start_; }
   const Model& model() const { return model_; }
   Duty limit() const { return sched_.limit(); }
   // Tick context (or with the tick stopped): the estimator's state.
@@ -301,6 +302,7 @@ class App {
     if (!sched_.submit(profile, r.start, r.playback.basis, PlanTag{r.serial, target}))
       return refuse_in_main(r, Reject::in_fault, PlanError{});
     last_plan_ = profile;
+    last_plan_start_ = r.start;
     plans_.store(plans_.load(std::memory_order_relaxed) + 1, std::memory_order_relaxed);
   }
 
@@ -379,6 +381,7 @@ class App {
   std::uint32_t last_serial_ = 0;
   Upload last_upload_{};
   Profile last_plan_{};
+  TickStamp last_plan_start_{};
   SpscRing<Refusal, 8> main_refusals_;  // pushed and popped by the main loop only
   std::uint32_t fed_tick_ = 0;
 

@@ -191,7 +191,8 @@ static RunResult run_checked(const RunConfig& c) {
         r.error = std::string{"move refused: "} + to_string(sent);
         return r;
       }
-      r.profiles.push_back(PlayedProfile{t, mv.target_m, plant->state().x_m, {}});
+      r.profiles.push_back(PlayedProfile{
+          .t_s = t, .play_s = 0.0, .target_m = mv.target_m, .start_m = plant->state().x_m, .stages = {}});
     }
     app.on_tick();
     app.poll();
@@ -203,6 +204,7 @@ static RunResult run_checked(const RunConfig& c) {
     if (app.status().plans != plans_seen) {  // the stages the application planned, for the report
       plans_seen = app.status().plans;
       const Profile& p = app.last_plan();
+      r.profiles.back().play_s = app.last_plan_start().raw() * c.tick_s;
       std::vector<StageSpec>& stages = r.profiles.back().stages;
       stages.clear();
       for (std::size_t i = 0; i < p.size(); ++i) {

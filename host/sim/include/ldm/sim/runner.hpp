@@ -50,7 +50,8 @@ struct Sample {
 
 // The stages the firmware played for one command, in SI units (last holds: duration 0).
 struct PlayedProfile {
-  double t_s = 0.0;
+  double t_s = 0.0;     // when the command was sent
+  double play_s = 0.0;  // when its profile's first stage was planned to start (lead ticks later)
   double target_m = 0.0;
   double start_m = 0.0;  // plant position when the command arrived
   std::vector<StageSpec> stages;
