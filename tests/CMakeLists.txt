@@ -18,3 +18,7 @@ endif()
 add_subdirectory(firmware)
 add_subdirectory(host)
 add_subdirectory(sim)
+
+# Who may include whom: the layering of firmware/ and hal/ (a script over the sources).
+add_test(NAME layers COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${PROJECT_SOURCE_DIR} -P
+                              ${CMAKE_CURRENT_SOURCE_DIR}/layers/check_layers.cmake)
