@@ -47,6 +47,12 @@ TEST(CliBoundedWork, TinyInductanceRunsAsTheQuasiStaticLimit) {
     print_figure((std::string("quasi_static_bound_L") + inductance).c_str(), bound_m, "m", 1e-9);
     EXPECT_GT(bound_m, 0.0);
     EXPECT_LT(bound_m, 1e-9);
+    // The work itself, in integrator steps: no more than the inductance-0 run's.
+    const auto steps = j["plant_steps"].get<std::uint64_t>();
+    print_figure((std::string("plant_steps_L") + inductance).c_str(), static_cast<double>(steps), "steps",
+                 static_cast<double>(zero["plant_steps"].get<std::uint64_t>()));
+    EXPECT_LE(steps, zero["plant_steps"].get<std::uint64_t>());
+    EXPECT_GT(steps, 0u);
   }
   const CliResult summary = run_sim({"--inductance", "1e-12", "--target-mm", "10"});
   ASSERT_EQ(summary.status, 0) << summary.err;

@@ -39,9 +39,7 @@ CoilReport coil_report(const RunConfig& config, const RunResult& result) {
   CoilReport r;
   if (config.plant.inductance_h == 0.0) return r;
   // The options the runner gives the full plant, which it advances one tick at a time.
-  host::FullModelOptions options;
-  options.pwm_model = config.pwm_model;
-  options.pwm_hz = config.pwm_hz;
+  const host::FullModelOptions options = full_model_options(config);
   const host::CoilModel coil = host::coil_model(config.plant, options, config.tick_s);
   r.model = coil.quasi_static ? "quasi-static" : "integrated";
   r.tau_s = coil.tau_s;
@@ -111,6 +109,9 @@ nlohmann::json json_report(const SimOptions& options, const RunResult& result,
   j["start_m"] = last ? last->start_m : c.from_m;
   j["command_t_s"] = last ? last->t_s : 0.0;
   j["play_t_s"] = last ? last->play_s : 0.0;  // its first stage: the application's lead later
+  // The plant model's work in deterministic counts (0 for the exactly solved ideal model).
+  j["plant_steps"] = result.work.steps;
+  j["plant_segments"] = result.work.segments;
   j["final_x_m"] = result.samples.empty() ? 0.0 : result.samples.back().x_m;
   j["profile"] = options.profile_name;
   j["model"] = needs_full_model(c) ? "full" : "ideal";

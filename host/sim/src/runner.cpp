@@ -71,6 +71,13 @@ bool needs_full_model(const RunConfig& c) {
          c.pwm_model == host::PwmModel::switching;
 }
 
+host::FullModelOptions full_model_options(const RunConfig& c) {
+  host::FullModelOptions opt;
+  opt.pwm_model = c.pwm_model;
+  opt.pwm_hz = c.pwm_hz;
+  return opt;
+}
+
 std::string model_spec_for(const host::PlantParams& plant, double tick_s, ModelSpec& out) {
   const double w = plant.natural_frequency_rad_s();
   // Calibrated as a step-response measurement would see the drive: with voltage PWM, the
@@ -152,10 +159,7 @@ static RunResult run_checked(const RunConfig& c) {
   app.start();
   std::unique_ptr<host::Plant> plant;
   if (needs_full_model(c)) {
-    host::FullModelOptions opt;
-    opt.pwm_model = c.pwm_model;
-    opt.pwm_hz = c.pwm_hz;
-    plant = host::make_full_plant(c.plant, opt);
+    plant = host::make_full_plant(c.plant, full_model_options(c));
   } else {
     plant = host::make_ideal_plant(c.plant);
   }
@@ -219,6 +223,7 @@ static RunResult run_checked(const RunConfig& c) {
         Sample{static_cast<double>(k + 1) * c.tick_s, s.x_m, s.v_mps, bridge.applied_duty(), s.current_a});
   }
   r.events = bridge.events();
+  r.work = plant->work();
   return r;
 }
 

@@ -43,6 +43,8 @@ struct RunConfig {
 
 // True when the run needs the full model (any non-ideal physics or switching PWM).
 bool needs_full_model(const RunConfig& config);
+// The options the run gives the full model (the reports that describe it use the same).
+host::FullModelOptions full_model_options(const RunConfig& config);
 
 struct Sample {
   double t_s, x_m, v_mps, duty, current_a;
@@ -61,7 +63,8 @@ struct RunResult {
   std::vector<Sample> samples;  // t = 0 and the end of every tick
   std::vector<hal::BridgeEvent> events;
   std::vector<PlayedProfile> profiles;
-  std::string error;  // empty on success; else one line naming the problem
+  host::PlantWork work;  // what the plant model computed (integrator steps): bounded, see --help
+  std::string error;     // empty on success; else one line naming the problem
   // With an error: true when the run broke down (a numerical failure of the plant model, out
   // of memory), false when the input asked for what cannot be done (exit status 1 vs 2).
   bool runtime_failure = false;
