@@ -69,12 +69,12 @@ TEST(CliBoundedWork, SwitchingPwmIsRefusedBeyondTheEdgeBound) {
   // 1.2e6 edges first: the unbounded code ran it (a second or two) instead of refusing it.
   const CliResult over =
       run_sim({"--pwm-model", "switching", "--pwm-hz", "1e6", "--duration-ms", "600", "--target-mm", "10"});
-  print_figure("switching_pwm_edges_600ms_at_1MHz", 1.2e6, "edges", 1e6);
+  std::printf("refused as expected: 1.2e6 PWM edges, beyond the bound of 1e6\n");
   ASSERT_EQ(over.status, 2) << over.err;
   // The case: 4e9 edges, about ten minutes before.
   const CliResult r = run_sim({"--pwm-model", "switching", "--pwm-hz", "1e6", "--tick-us", "1000",
                                "--duration-ms", "2000000", "--target-mm", "10"});
-  print_figure("switching_pwm_edges_2000000ms_at_1MHz", 4e9, "edges", 1e6);
+  std::printf("refused as expected: 4e9 PWM edges, beyond the bound of 1e6\n");
   EXPECT_EQ(r.status, 2) << r.err;
   EXPECT_EQ(line_count(r.err), 1) << r.err;
   EXPECT_EQ(r.out, "");
