@@ -11,3 +11,7 @@ ldm_add_image(ldm-app-${LDM_BOARD} BOARD ${LDM_BOARD} SOURCES common/app_main.cp
 # The same application playing a built-in demo sequence (a bench check without a host).
 ldm_add_image(ldm-demo-${LDM_BOARD} BOARD ${LDM_BOARD} SOURCES common/app_main.cpp ${budget})
 target_compile_definitions(ldm-demo-${LDM_BOARD} PRIVATE LDM_DEMO_SEQUENCE=1)
+# The bluepill's other bridge style, IN1/IN2 drivers (boards/bluepill-f103/README.md).
+if(LDM_BOARD STREQUAL "bluepill-f103")
+  ldm_add_image(ldm-app-bluepill-f103-in1in2 BOARD bluepill-f103-in1in2 SOURCES common/app_main.cpp ${budget})
+endif()

@@ -18,6 +18,7 @@ endif()
 add_subdirectory(firmware)
 add_subdirectory(host)
 add_subdirectory(sim)
+add_subdirectory(hal)
 
 # Who may include whom: the layering of firmware/ and hal/ (a script over the sources).
 add_test(NAME layers COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${PROJECT_SOURCE_DIR} -P

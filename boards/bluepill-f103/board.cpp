@@ -1,6 +1,7 @@
 // Blue Pill wiring: peripheral clocks, pin modes, and the one bridge, watchdog and tick.
 #include "board.hpp"
 
+#include "ldm/hal/stm32/dbgmcu.hpp"
 #include "ldm/hal/stm32/rcc_f1.hpp"
 
 namespace ldm::board {
@@ -10,20 +11,43 @@ namespace f1 = hal::stm32::f1;
 Bridge g_bridge;  // constant-initialised; configured on the first bridge() call
 bool g_bridge_configured = false;
 Watchdog g_watchdog;
+
+void enable_gpio_clocks() noexcept {
+  f1::RccRegisters& rcc = f1::rcc();
+  rcc.APB2ENR = rcc.APB2ENR | f1::APB2ENR_IOPAEN | f1::APB2ENR_IOPBEN;
+  (void)rcc.APB2ENR;  // read back: the clocks are on before the first port access
+}
 }  // namespace
+
+void drive_bridge_pins_low() noexcept {
+  enable_gpio_clocks();
+  // Output data low before each pin becomes an output, so none is ever driven high. EN first.
+  EnPin::write(false);
+  EnPin::configure_output();
+  PwmPin::write(false);
+  PwmPin::configure_output();
+  if constexpr (kIn1In2) {
+    In2Pin::write(false);
+    In2Pin::configure_output();
+  } else {
+    DirPin::write(false);
+    DirPin::configure_output();
+  }
+}
 
 Bridge& bridge() noexcept {
   if (!g_bridge_configured) {
+    drive_bridge_pins_low();  // (done at reset already; here again for an image that skipped it)
     f1::RccRegisters& rcc = f1::rcc();
-    rcc.APB2ENR = rcc.APB2ENR | f1::APB2ENR_IOPAEN | f1::APB2ENR_IOPBEN | f1::APB2ENR_TIM1EN;
-    (void)rcc.APB2ENR;  // read back: the clocks are on before the first peripheral access
-    // Enable low before the pin becomes an output, so the driver never sees it high.
-    EnPin::write(false);
-    EnPin::configure_output();
-    DirPin::write(false);
-    DirPin::configure_output();
+    rcc.APB2ENR = rcc.APB2ENR | f1::APB2ENR_TIM1EN;
+    (void)rcc.APB2ENR;
     g_bridge.init(kPwmPeriodCounts);  // compare 0, outputs off
-    PwmPin::configure_alternate();    // TIM1 drives PA8 only now that its compare is 0
+    // A debugger halt freezes TIM1, which then drives its outputs low (OSSI, idle low): the
+    // coil is off while the core is halted.
+    f1::freeze_on_debug_halt(f1::DBG_TIM1_STOP);
+    // TIM1 takes the pins only now that its compares are 0.
+    PwmPin::configure_alternate();
+    if constexpr (kIn1In2) In2Pin::configure_alternate();
     g_bridge_configured = true;
   }
   return g_bridge;
@@ -34,8 +58,15 @@ Watchdog& watchdog() noexcept { return g_watchdog; }
 void start_tick(void (*handler)() noexcept) noexcept { TickSource::start<kCoreHz, kTickHz>(handler); }
 
 void force_bridge_off() noexcept {
-  EnPin::write(false);
-  PwmTimer::set_compare<kPwmChannel>(0);
+  drive_bridge_pins_low();  // plain outputs, low: off now, whatever TIM1 is doing
+  if (g_bridge_configured) PwmTimer::stop_outputs();
+}
+
+hal::stm32::ResetFlags take_reset_flags() noexcept {
+  f1::RccRegisters& rcc = f1::rcc();
+  const std::uint32_t csr = rcc.CSR;
+  rcc.CSR = csr | f1::CSR_RMVF;
+  return hal::stm32::f1_reset_flags(csr);
 }
 
 }  // namespace ldm::board

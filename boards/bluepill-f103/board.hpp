@@ -1,18 +1,29 @@
 // Blue Pill (STM32F103C8, Cortex-M3, 72 MHz from an 8 MHz crystal): clocks, pin map and the
-// board API the application is written against. PWM + DIR bridge on TIM1 (see README.md).
+// board API the application is written against. The bridge on TIM1 (see README.md): PWM + DIR,
+// or IN1/IN2 when built with LDM_BLUEPILL_IN1IN2=1 (the ldm_board_bluepill-f103-in1in2 library).
 #pragma once
 
 #include <cstdint>
+#include <type_traits>
 
 #include "ldm/hal/bridge.hpp"
 #include "ldm/hal/stm32/gpio_f1.hpp"
+#include "ldm/hal/stm32/in1in2_bridge.hpp"
 #include "ldm/hal/stm32/iwdg.hpp"
 #include "ldm/hal/stm32/pwm_dir_bridge.hpp"
+#include "ldm/hal/stm32/reset_flags.hpp"
 #include "ldm/hal/stm32/systick_tick.hpp"
+
+#ifndef LDM_BLUEPILL_IN1IN2
+#define LDM_BLUEPILL_IN1IN2 0
+#endif
 
 namespace ldm::board {
 
-inline constexpr const char* kName = "bluepill-f103";
+// The bridge style this build drives: PWM + DIR (phase/enable) by default, IN1/IN2 if asked.
+inline constexpr bool kIn1In2 = LDM_BLUEPILL_IN1IN2 != 0;
+
+inline constexpr const char* kName = kIn1In2 ? "bluepill-f103 (IN1/IN2)" : "bluepill-f103";
 inline constexpr std::uint32_t kHseHz = 8'000'000;
 inline constexpr std::uint32_t kCoreHz = 72'000'000;  // HSE x 9; HSI (8 MHz) if init_clocks fails
 inline constexpr std::uint32_t kPwmHz = 20'000;
@@ -34,14 +45,22 @@ struct ClockReport {
 // HSE -> PLL x9 -> 72 MHz, APB1 36 MHz, APB2 72 MHz, flash 2 wait states. Bounded waits.
 ClockReport init_clocks() noexcept;
 
-// Pin map: TIM1_CH1 on PA8 (PWM), PB12 direction (high = reverse), PB13 driver enable.
-using PwmPin = hal::stm32::f1::Pin<hal::stm32::f1::GPIOA_BASE, 8>;
+// Pin map. PWM + DIR: TIM1_CH1 on PA8 (PWM), PB12 direction (high = reverse), PB13 driver
+// enable. IN1/IN2: TIM1_CH1 on PA8 (IN1), TIM1_CH2 on PA9 (IN2), PB13 driver enable; PB12 unused.
+using PwmPin = hal::stm32::f1::Pin<hal::stm32::f1::GPIOA_BASE, 8>;  // IN1 in the IN1/IN2 style
+using In2Pin = hal::stm32::f1::Pin<hal::stm32::f1::GPIOA_BASE, 9>;
 using DirPin = hal::stm32::f1::Pin<hal::stm32::f1::GPIOB_BASE, 12>;
 using EnPin = hal::stm32::f1::Pin<hal::stm32::f1::GPIOB_BASE, 13>;
+// An advanced timer: its outputs go low on MOE off and while a debug halt freezes it (OSSI).
 using PwmTimer = hal::stm32::PwmTimer<hal::stm32::tim::F1_TIM1_BASE, hal::stm32::TimerKind::advanced>;
-inline constexpr unsigned kPwmChannel = 1;
+inline constexpr unsigned kPwmChannel = 1;  // IN1 in the IN1/IN2 style
+inline constexpr unsigned kIn2Channel = 2;
 
-using Bridge = hal::stm32::PwmDirBridge<PwmTimer, kPwmChannel, DirPin, EnPin>;
+// IN1/IN2 with slow decay (brake in the off-time): mean coil voltage = duty x supply, as the
+// plant model assumes.
+using Bridge = std::conditional_t<
+    kIn1In2, hal::stm32::In1In2Bridge<PwmTimer, kPwmChannel, kIn2Channel, EnPin, hal::stm32::Decay::slow>,
+    hal::stm32::PwmDirBridge<PwmTimer, kPwmChannel, DirPin, EnPin>>;
 static_assert(hal::HBridge<Bridge>);
 
 // LSI nominally 40 kHz (RM0008: 30..60 kHz), so the 100 ms timeout is 67..133 ms.
@@ -50,12 +69,18 @@ static_assert(hal::Watchdog<Watchdog>);
 
 using TickSource = hal::stm32::SysTickSource;
 
-// Pins and TIM1 configured, bridge off (safe) when this returns. First call configures.
+// Pins and TIM1 configured, bridge off (safe) when this returns; TIM1 frozen (outputs low) while
+// a debugger halts the core. First call configures.
 Bridge& bridge() noexcept;
 Watchdog& watchdog() noexcept;
 // Calls `handler` at kTickHz from the SysTick interrupt (assumes init_clocks() reached kCoreHz).
 void start_tick(void (*handler)() noexcept) noexcept;
-// Drives EN low and the PWM compare to 0 through the registers; for fault handlers.
+// Every bridge pin a low GPIO output (EN, DIR, PWM; EN, IN1, IN2), registers only: Reset_Handler
+// calls it first.
+void drive_bridge_pins_low() noexcept;
+// The pins as above and TIM1's outputs stopped (MOE off): for fault handlers.
 void force_bridge_off() noexcept;
+// The reset flags (RCC_CSR) of the last reset, cleared (RMVF) for the next one.
+hal::stm32::ResetFlags take_reset_flags() noexcept;
 
 }  // namespace ldm::board

@@ -1,11 +1,14 @@
-// The firmware application image for any board: clocks, bridge off, the application on the
-// board's tick interrupt and its planning in the main loop, watchdog on. Built with
+// The firmware application image for any board: why it started (reset flags, fault record),
+// clocks, bridge off, the application on the board's tick interrupt and its planning in the main
+// loop, watchdog on. After a watchdog reset or a processor fault it starts latched in the fault
+// state with that reason, and plays nothing until a clear command. Built with
 // LDM_DEMO_SEQUENCE=1 (the ldm-demo-<board> image) it plays a built-in demo sequence; the
 // image a board is flashed with waits for commands (CAN: the next issue).
 #include <array>
 
 #include "application.hpp"
 #include "board.hpp"
+#include "start_cause.hpp"
 
 #ifndef LDM_DEMO_SEQUENCE
 #define LDM_DEMO_SEQUENCE 0
@@ -46,6 +49,8 @@ void demo_tick() noexcept {
 ldm::board::ClockReport g_clock_report{};
 
 int main() {
+  // First: the reset flags and the fault record are read once and cleared for the next reset.
+  const StartCause cause = board::take_start_cause();
   g_clock_report = board::init_clocks();
   // Power-on: the scheduler's constructor turns the bridge off before anything can drive it.
   board::Application& app = board::make_application();
@@ -55,7 +60,7 @@ int main() {
     dog.start();
     for (;;) dog.feed();
   }
-  app.start();
+  app.start(cause);  // watchdog or fault reset: latched in the fault state with its reason
 #if LDM_DEMO_SEQUENCE
   board::start_tick(demo_tick);
 #else

@@ -1,5 +1,5 @@
-// Reset_Handler, shared by every board: FPU on (when built for one), .data copied from flash,
-// .bss zeroed, static constructors run, then main.
+// Reset_Handler, shared by every board: FPU on (when built for one), the bridge pins driven low,
+// .data copied from flash, .bss zeroed (.noinit left alone), static constructors run, then main.
 #include <cstdint>
 
 #include "ldm/hal/stm32/scs.hpp"
@@ -23,6 +23,9 @@ extern "C" [[noreturn]] void Reset_Handler() noexcept {
   scs::cpacr() = scs::cpacr() | scs::CPACR_CP10_CP11_FULL;
   asm volatile("dsb\n\tisb" ::: "memory");
 #endif
+  // Before anything slow (the clock bring-up takes milliseconds, ~100 ms without a crystal):
+  // from here on the driver sees its enable and inputs low, not floating pins.
+  ldm::board::drive_bridge_pins_low();
   for (std::uint32_t *src = _sidata, *dst = _sdata; dst < _edata;) *dst++ = *src++;
   for (std::uint32_t* dst = _sbss; dst < _ebss;) *dst++ = 0;
   for (auto* f = __preinit_array_start; f < __preinit_array_end; ++f) (*f)();

@@ -56,9 +56,18 @@ SECTIONS
     _ebss = .;
   } > RAM
 
+  /* Kept across resets: Reset_Handler neither copies nor zeroes it (the fault handler's record
+     for the next boot, boards/common/fault_record.hpp). */
+  .noinit (NOLOAD) : ALIGN(4)
+  {
+    *(.noinit .noinit.*)
+    . = ALIGN(4);
+    _enoinit = .;
+  } > RAM
+
   /* The main stack grows down from the top of RAM. */
   _estack = ORIGIN(RAM) + LENGTH(RAM);
   /* Only so an image that pulls in malloc links and fails the symbol check with a clear message. */
-  PROVIDE(end = _ebss);
-  ASSERT(_ebss + __stack_min <= _estack, "RAM overflow: data + bss leave less than __stack_min for the stack")
+  PROVIDE(end = _enoinit);
+  ASSERT(_enoinit + __stack_min <= _estack, "RAM overflow: data + bss + noinit leave less than __stack_min for the stack")
 }

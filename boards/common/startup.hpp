@@ -9,16 +9,23 @@ extern "C" {
 [[noreturn]] void Reset_Handler() noexcept;
 [[noreturn]] void Default_Handler() noexcept;
 void SysTick_Handler() noexcept;
-// Called by Default_Handler with the exception number (IPSR) after the bridge is off. Weak and
-// empty here; test images override it to report the fault and exit.
+// Called by Default_Handler with the exception number (IPSR) after the bridge is off and the
+// fault record written, before it resets the MCU. Weak and empty here; test images override it
+// to report the fault (and exit, or return to let the reset happen).
 void ldm_fault_hook(std::uint32_t exception_number) noexcept;
 extern std::uint32_t _estack[];  // top of RAM, from the linker script
 }
 
 namespace ldm::board {
 
-// Drives the bridge's outputs off straight through the registers (no object state), so fault
-// handlers can call it whatever state the program is in. Defined by each board.
+// Drives every bridge pin low as a plain GPIO output (driver enable, direction, the PWM or
+// IN1/IN2 inputs), through the registers only: no RAM, no clocks but the GPIO ports' own. Called
+// first by Reset_Handler, before .data, .bss and the clock bring-up, so nothing floats for the
+// milliseconds the clocks take. Defined by each board.
+void drive_bridge_pins_low() noexcept;
+// Turns the bridge off at once straight through the registers (the pins as above, and the PWM
+// timer's outputs stopped if it runs), whatever state the program is in: for fault handlers.
+// Defined by each board.
 void force_bridge_off() noexcept;
 
 namespace startup {

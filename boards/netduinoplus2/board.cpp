@@ -12,17 +12,29 @@ bool g_bridge_configured = false;
 Watchdog g_watchdog;
 }  // namespace
 
+void drive_bridge_pins_low() noexcept {
+  f2f4::RccRegisters& rcc = f2f4::rcc();
+  rcc.AHB1ENR = rcc.AHB1ENR | f2f4::ahb1enr_gpioen(1) | f2f4::ahb1enr_gpioen(2);  // B, C
+  (void)rcc.AHB1ENR;  // read back: the clocks are on before the first port access
+  // Output data low before each pin becomes an output, so none is ever driven high. EN first.
+  EnPin::write(false);
+  EnPin::configure_output();
+  In1Pin::write(false);
+  In1Pin::configure_output();
+  In2Pin::write(false);
+  In2Pin::configure_output();
+}
+
 Bridge& bridge() noexcept {
   if (!g_bridge_configured) {
+    drive_bridge_pins_low();  // (done at reset already; here again for an image that skipped it)
     f2f4::RccRegisters& rcc = f2f4::rcc();
-    rcc.AHB1ENR = rcc.AHB1ENR | f2f4::ahb1enr_gpioen(1) | f2f4::ahb1enr_gpioen(2);  // B, C
     rcc.APB1ENR = rcc.APB1ENR | f2f4::APB1ENR_TIM3EN;
-    (void)rcc.APB1ENR;  // read back: the clocks are on before the first peripheral access
-    // Enable low before the pin becomes an output, so the driver never sees it high.
-    EnPin::write(false);
-    EnPin::configure_output();
+    (void)rcc.APB1ENR;
     g_bridge.init(kPwmPeriodCounts);  // both inputs low, outputs off
-    In1Pin::configure_alternate(f2f4::AF2_TIM3_TIM4_TIM5);
+    // No DBGMCU freeze for TIM3, as on netduino2 (board.cpp there): a frozen general-purpose
+    // timer would hold its outputs at the level of the halt.
+    In1Pin::configure_alternate(f2f4::AF2_TIM3_TIM4_TIM5);  // TIM3 takes the pins at compare 0
     In2Pin::configure_alternate(f2f4::AF2_TIM3_TIM4_TIM5);
     g_bridge_configured = true;
   }
@@ -41,9 +53,15 @@ void start_cycle_counter() noexcept {
 }
 
 void force_bridge_off() noexcept {
-  EnPin::write(false);
-  PwmTimer::set_compare<kIn1Channel>(0);
-  PwmTimer::set_compare<kIn2Channel>(0);
+  drive_bridge_pins_low();  // plain outputs, low (coast): off now, whatever TIM3 is doing
+  if (g_bridge_configured) PwmTimer::stop_outputs();
+}
+
+hal::stm32::ResetFlags take_reset_flags() noexcept {
+  f2f4::RccRegisters& rcc = f2f4::rcc();
+  const std::uint32_t csr = rcc.CSR;
+  rcc.CSR = csr | f2f4::CSR_RMVF;
+  return hal::stm32::f2f4_reset_flags(csr);
 }
 
 }  // namespace ldm::board

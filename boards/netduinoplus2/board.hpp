@@ -9,6 +9,7 @@
 #include "ldm/hal/stm32/gpio_f2f4.hpp"
 #include "ldm/hal/stm32/in1in2_bridge.hpp"
 #include "ldm/hal/stm32/iwdg.hpp"
+#include "ldm/hal/stm32/reset_flags.hpp"
 #include "ldm/hal/stm32/systick_tick.hpp"
 
 namespace ldm::board {
@@ -40,7 +41,8 @@ ClockReport init_clocks() noexcept;
 using In1Pin = hal::stm32::f2f4::Pin<hal::stm32::f2f4::GPIOC_BASE, 6>;
 using In2Pin = hal::stm32::f2f4::Pin<hal::stm32::f2f4::GPIOC_BASE, 7>;
 using EnPin = hal::stm32::f2f4::Pin<hal::stm32::f2f4::GPIOB_BASE, 13>;
-// QEMU models TIM2-5 only, so the bridge uses TIM3 (TIM2 is the cycle counter).
+// QEMU models TIM2-5 only, so the bridge uses TIM3 (TIM2 is the cycle counter). A general-purpose
+// timer: a debug halt does not turn its outputs off (see board.cpp), unlike the bluepill's TIM1.
 using PwmTimer = hal::stm32::PwmTimer<hal::stm32::tim::TIM3_BASE, hal::stm32::TimerKind::general>;
 inline constexpr unsigned kIn1Channel = 1;
 inline constexpr unsigned kIn2Channel = 2;
@@ -65,7 +67,11 @@ Watchdog& watchdog() noexcept;
 void start_tick(void (*handler)() noexcept) noexcept;
 // Enables TIM2's clock and starts it counting from 0.
 void start_cycle_counter() noexcept;
-// Drives EN and both inputs low through the registers; for fault handlers.
+// Every bridge pin (EN, IN1, IN2) a low GPIO output, registers only: Reset_Handler calls it first.
+void drive_bridge_pins_low() noexcept;
+// The pins as above and TIM3's compares 0, loaded at once: for fault handlers.
 void force_bridge_off() noexcept;
+// The reset flags (RCC_CSR) of the last reset, cleared (RMVF) for the next one. QEMU: none set.
+hal::stm32::ResetFlags take_reset_flags() noexcept;
 
 }  // namespace ldm::board

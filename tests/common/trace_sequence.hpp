@@ -5,6 +5,7 @@
 #include <array>
 #include <cstddef>
 #include <cstdint>
+#include <span>
 
 #include "default_calibration.hpp"
 #include "ldm/app.hpp"
@@ -42,6 +43,42 @@ inline constexpr std::array<TimedCommand, 7> kSequence{{
     {1800, command(CommandKind::clear_fault)},
     {1900, move_to(5'000'000)},  // moves again after clearing (from idle: wakes again)
 }};
+
+// The fewest bridge events (trace lines) a sequence must produce, derived from its commands:
+// the scheduler's power-on disable; per move started from idle (the first, and the first after
+// a clear), the driver's wake (compare 0, enable) and the first stage's direction and compare;
+// per move at least one reversal, compare 0, direction, compare (a rest-to-rest move brakes
+// against its motion; a retarget turns toward its new target or brakes later); per e-stop a
+// disable. Moves refused in the fault state count nothing. A floor, not the count (holds and
+// trims add more): it makes a silent or truncated trace fail the comparison even when both
+// sides are equally empty.
+constexpr std::uint32_t min_trace_events(std::span<const TimedCommand> seq) {
+  std::uint32_t n = 1;  // power-on disable
+  bool idle = true;
+  bool fault = false;
+  for (const TimedCommand& tc : seq) {
+    switch (tc.command.kind) {
+      case CommandKind::move:
+      case CommandKind::play:
+        if (fault) break;
+        if (idle) n += 4;  // compare 0, enable, direction, compare
+        idle = false;
+        n += 3;  // compare 0, direction, compare
+        break;
+      case CommandKind::estop:
+        if (!fault) n += 1;  // disable
+        fault = true;
+        break;
+      case CommandKind::clear_fault:
+        if (fault) idle = true;
+        fault = false;
+        break;
+    }
+  }
+  return n;
+}
+inline constexpr std::uint32_t kMinTraceEvents = min_trace_events(kSequence);
+static_assert(kMinTraceEvents == 1 + 2 * 4 + 5 * 3 + 1, "two starts from idle, five moves, one e-stop");
 
 // The trace's last line, written the same way by the host program and the images (no printf
 // on the MCU): "status state S fault F target T estimate E plans P rejected R late L outdated D overflow O".

@@ -1,5 +1,6 @@
 // ldm-trace-host: plays the fixed trace sequence through the firmware application on the fake
-// bridge and prints every bridge call with its tick, then the final status (one line each).
+// bridge and prints the PWM period, the fewest events the sequence must produce, every bridge
+// call with its tick, then the final status (one line each).
 // The firmware images print the same from the STM32 backend under QEMU; a test compares them.
 #include <cstdio>
 #include <cstdlib>
@@ -60,6 +61,7 @@ int main(int argc, char** argv) {
   }
   char line[32];
   std::printf("period %lu\n", period);
+  std::printf("minimum_events %u\n", static_cast<unsigned>(trace::kMinTraceEvents));
   for (std::size_t i = 0; i < bridge.size(); ++i) {
     hal::format_event(bridge[i], line);
     std::fputs(line, stdout);

@@ -1,5 +1,6 @@
 # Images ctest runs under QEMU (netduino2, netduinoplus2): the STM32 bridge backends driven
-# through the HBridge API with their timer registers read back, and the TIM2 instruction counter.
+# through the HBridge API with their timer registers read back, the TIM2 instruction counter, a
+# processor fault and the boot after it, the trace, and on netduino2 the budgets.
 # Pass or fail is the exit status (semihosting SYS_EXIT_EXTENDED); the output is for people.
 get_target_property(qemu_machine ldm_board_${LDM_BOARD} LDM_QEMU_MACHINE)
 if(NOT qemu_machine)
@@ -11,6 +12,12 @@ foreach(test_name registers cycle_counter)
   add_test(NAME ${LDM_BOARD}.${test_name} COMMAND test_${test_name})
   set_tests_properties(${LDM_BOARD}.${test_name} PROPERTIES TIMEOUT 30 LABELS qemu)
 endforeach()
+
+# A processor fault on purpose: the handler's record and reset, then the second boot latched in
+# the fault state (StartCause::fault_reset) until a clear command.
+ldm_add_image(test_fault_reset BOARD ${LDM_BOARD} SOURCES test_fault_reset.cpp)
+add_test(NAME ${LDM_BOARD}.fault_reset COMMAND test_fault_reset)
+set_tests_properties(${LDM_BOARD}.fault_reset PROPERTIES TIMEOUT 30 LABELS qemu)
 
 # The trace: the fixed sequence through the firmware application on the STM32 backend, printed
 # by the image and compared line for line with the host build's ldm-trace-host (fake bridge),
@@ -35,4 +42,11 @@ if(LDM_BOARD STREQUAL "netduino2")
   target_include_directories(test_tick_budget PRIVATE ${PROJECT_SOURCE_DIR}/tests/common)
   add_test(NAME ${LDM_BOARD}.tick_budget COMMAND test_tick_budget)
   set_tests_properties(${LDM_BOARD}.tick_budget PROPERTIES TIMEOUT 60 LABELS qemu)
+  # The planning deadline at a realistic instruction rate (-icount shift=4, 62.5 MIPS): the
+  # application with the real SysTick period, commands from a second interrupt, slow plants.
+  ldm_add_image(test_plan_deadline BOARD ${LDM_BOARD} SOURCES test_plan_deadline.cpp)
+  target_include_directories(test_plan_deadline PRIVATE ${PROJECT_SOURCE_DIR}/tests/common)
+  add_test(NAME ${LDM_BOARD}.plan_deadline COMMAND test_plan_deadline)
+  set_tests_properties(${LDM_BOARD}.plan_deadline PROPERTIES TIMEOUT 120 LABELS qemu
+                       ENVIRONMENT LDM_QEMU_ICOUNT_SHIFT=4)
 endif()

@@ -1,6 +1,7 @@
 // What the QEMU test images share: checks that print what they compare over semihosting and
 // count failures, a fault hook that reports and exits, and the exit with the verdict.
-// Include it from one source file per image (it defines ldm_fault_hook).
+// Include it from one source file per image (it defines ldm_fault_hook, unless the image defines
+// LDM_QEMU_OWN_FAULT_HOOK first and its own hook).
 #pragma once
 
 #include <cstdint>
@@ -62,6 +63,49 @@ inline void figure(const char* name, std::uint32_t value, const char* unit, std:
   }
 }
 
+// Prints "figure NAME VALUE UNIT (limit >= MIN)" and counts a failure when VALUE < MIN: for
+// figures that show a run did what it must (events, plans).
+inline void figure_at_least(const char* name, std::uint32_t value, const char* unit,
+                            std::uint32_t min) noexcept {
+  sh::write("figure ");
+  sh::write(name);
+  sh::write(" ");
+  sh::write_dec(value);
+  sh::write(" ");
+  sh::write(unit);
+  sh::write(" (limit >= ");
+  sh::write_dec(min);
+  sh::write(")\n");
+  if (value < min) {
+    sh::write("  FAIL ");
+    sh::write(name);
+    sh::write(" under its limit\n");
+    ++failures;
+  }
+}
+
+// Prints "figure NAME VALUE UNIT (limit LO..HI)" and counts a failure outside LO..HI.
+inline void figure_in_range(const char* name, std::uint32_t value, const char* unit, std::uint32_t lo,
+                            std::uint32_t hi) noexcept {
+  sh::write("figure ");
+  sh::write(name);
+  sh::write(" ");
+  sh::write_dec(value);
+  sh::write(" ");
+  sh::write(unit);
+  sh::write(" (limit ");
+  sh::write_dec(lo);
+  sh::write("..");
+  sh::write_dec(hi);
+  sh::write(")\n");
+  if (value < lo || value > hi) {
+    sh::write("  FAIL ");
+    sh::write(name);
+    sh::write(" outside its limits\n");
+    ++failures;
+  }
+}
+
 inline void section(const char* title) noexcept {
   sh::write(title);
   sh::write("\n");
@@ -80,10 +124,12 @@ inline void section(const char* title) noexcept {
 
 }  // namespace ldm::qemu_test
 
-// An unexpected exception ends the run with status 3 instead of parking until the timeout.
+#ifndef LDM_QEMU_OWN_FAULT_HOOK
+// An unexpected exception ends the run with status 3 instead of resetting (and running again).
 extern "C" void ldm_fault_hook(std::uint32_t exception_number) noexcept {
   ldm::qemu_test::sh::write("unexpected exception ");
   ldm::qemu_test::sh::write_dec(exception_number);
   ldm::qemu_test::sh::write(" (bridge forced off)\n");
   ldm::qemu_test::sh::exit(3);
 }
+#endif

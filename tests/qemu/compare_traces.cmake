@@ -1,5 +1,10 @@
 # Runs the trace image under QEMU and ldm-trace-host (rebuilt first) with the image's PWM period,
-# and fails unless the two print the same lines. cmake -DHOST= -DRUNNER= -DMACHINE= -DIMAGE= -P this file
+# and fails unless the two print the same lines and each holds at least the bridge events the
+# sequence must produce (tests/common/trace_sequence.hpp: kMinTraceEvents, printed by both as
+# `minimum_events N`). Prints `figure trace_events N events (limit >= MIN)`.
+# cmake -DHOST= -DRUNNER= -DMACHINE= -DIMAGE= -P this file
+cmake_minimum_required(VERSION 3.25)  # script mode: today's policies (CMP0007: lists keep empty elements)
+
 # Bring the host program up to date first, so the comparison never uses a stale build.
 get_filename_component(host_bin_dir "${HOST}" DIRECTORY)
 get_filename_component(host_build_dir "${host_bin_dir}" DIRECTORY)
@@ -20,15 +25,32 @@ execute_process(COMMAND /bin/sh "${RUNNER}" "${MACHINE}" "${IMAGE}"
 if(NOT image_rc EQUAL 0)
   message(FATAL_ERROR "trace image failed (status ${image_rc}): ${image_out}")
 endif()
-string(REGEX MATCH "^period ([0-9]+)\n" _ "${image_out}")
-if(NOT CMAKE_MATCH_1)
-  message(FATAL_ERROR "trace image printed no 'period N' first line:\n${image_out}")
+string(REGEX MATCH "^period ([0-9]+)\nminimum_events ([0-9]+)\n" _ "${image_out}")
+if(NOT CMAKE_MATCH_1 OR NOT CMAKE_MATCH_2)
+  message(FATAL_ERROR "trace image printed no 'period N' and 'minimum_events N' first lines:\n${image_out}")
 endif()
-execute_process(COMMAND "${HOST}" --period ${CMAKE_MATCH_1}
+set(period ${CMAKE_MATCH_1})
+set(min_events ${CMAKE_MATCH_2})
+execute_process(COMMAND "${HOST}" --period ${period}
                 OUTPUT_VARIABLE host_out RESULT_VARIABLE host_rc)
 if(NOT host_rc EQUAL 0)
   message(FATAL_ERROR "ldm-trace-host failed (status ${host_rc})")
 endif()
+
+# The bridge events of a trace: lines "TICK KIND VALUE", KIND one of C D E X.
+function(count_events text out)
+  string(REGEX MATCHALL "(^|\n)[0-9]+ [CDEX] [0-9]+" events "${text}")
+  list(LENGTH events n)
+  set(${out} ${n} PARENT_SCOPE)
+endfunction()
+count_events("${image_out}" n_image_events)
+count_events("${host_out}" n_host_events)
+message("figure trace_events ${n_image_events} events (limit >= ${min_events})")
+if(n_image_events LESS min_events OR n_host_events LESS min_events)
+  message(FATAL_ERROR "a trace holds fewer bridge events than the sequence must produce (${min_events}): "
+                      "QEMU ${n_image_events}, host ${n_host_events}")
+endif()
+
 string(REPLACE "\n" ";" image_lines "${image_out}")
 string(REPLACE "\n" ";" host_lines "${host_out}")
 list(LENGTH image_lines n_image)
@@ -46,5 +68,4 @@ if(NOT image_out STREQUAL host_out)
   endwhile()
   message(FATAL_ERROR "traces differ in length: QEMU ${n_image} lines, host ${n_host}")
 endif()
-math(EXPR events "${n_image} - 3")
-message("traces identical: ${events} bridge events and the final status")
+message("traces identical: ${n_image_events} bridge events and the final status")

@@ -16,7 +16,7 @@ void on_tick() noexcept {
   g_ticks.store(g_ticks.load(std::memory_order_relaxed) + 1, std::memory_order_relaxed);
 }
 
-void print_figure(const char* what, std::uint32_t value) {
+void print_count(const char* what, std::uint32_t value) {
   sh::write("  ");
   sh::write(what);
   sh::write(": ");
@@ -41,16 +41,16 @@ int main() {
   const std::uint32_t nop100_2 = Counter::measure([] { asm volatile(".rept 100\n\tnop\n\t.endr"); });
 
   section("raw counts between two reads of TIM2 CNT:");
-  print_figure("empty", empty);
-  print_figure("100 nops", nop100);
-  print_figure("1000 nops", nop1000);
+  print_count("empty", empty);
+  print_count("100 nops", nop100);
+  print_count("1000 nops", nop1000);
   section("calibration (overhead = empty measurement):");
-  print_figure("overhead, counts", empty);
-  print_figure("100 nops minus overhead", nop100 - empty);
-  print_figure("1000 nops minus overhead", nop1000 - empty);
-  check_range("counts per 100 nops", nop100 - empty, 99, 101);
-  check_range("counts per 1000 nops", nop1000 - empty, 999, 1001);
-  check_range("overhead", empty, 1, 8);
+  print_count("overhead, counts", empty);
+  print_count("100 nops minus overhead", nop100 - empty);
+  print_count("1000 nops minus overhead", nop1000 - empty);
+  figure_in_range("cycle_counter_100_nops", nop100 - empty, "counts", 99, 101);
+  figure_in_range("cycle_counter_1000_nops", nop1000 - empty, "counts", 999, 1001);
+  figure_in_range("cycle_counter_overhead", empty, "counts", 1, 8);
   check_eq("empty measurement repeats", empty2, empty);
   check_eq("100-nop measurement repeats", nop100_2, nop100);
 
@@ -70,9 +70,8 @@ int main() {
   board::TickSource::stop();
   check_range("ticks seen", g_ticks.load(), 1 + kTicks, 1 + kTicks);
   constexpr std::uint32_t kCountsPerTick = 1'000'000'000u / board::kTickHz;
-  print_figure("counts per tick (10-tick mean)", (t1 - t0) / kTicks);
-  check_range("counts per tick", (t1 - t0) / kTicks, kCountsPerTick - kCountsPerTick / 100,
-              kCountsPerTick + kCountsPerTick / 100);
+  figure_in_range("cycle_counter_per_tick", (t1 - t0) / kTicks, "counts",
+                  kCountsPerTick - kCountsPerTick / 100, kCountsPerTick + kCountsPerTick / 100);
   check_eq("TickSource::now() counted every interrupt", board::TickSource{}.now().raw(), g_ticks.load());
   finish("test_cycle_counter");
 }

@@ -1,13 +1,16 @@
 // QEMU image: drives the board's STM32 bridge backend, and the other bridge style on TIM4,
 // through the HBridge API and through the scheduler, and checks that the timer registers (ARR,
-// PSC, CR1, CCMR, CCER, CCR, BDTR.MOE on an advanced timer) and the state the backend records
-// (direction, enable, compare) read back as written. QEMU ignores GPIO, so pins are not read.
-// First it checks what Reset_Handler did: .data copied, .bss zeroed, constructors run.
+// PSC, CR1, CCMR, CCER, CCR, BDTR.MOE and OSSI on an advanced timer) and the state the backend
+// records (direction, enable, compare) read back as written, and that the update events which
+// make a compare act at once really happen (the counter restarts: a PWM + DIR reversal, a
+// disable). QEMU ignores GPIO, so pins are not read. First it checks what Reset_Handler did:
+// .data copied, .bss zeroed, .noinit left alone, constructors run.
 #include <cstdint>
 
 #include "board.hpp"
 #include "check.hpp"
 #include "ldm/hal/cortexm/irq.hpp"
+#include "ldm/hal/stm32/dbgmcu.hpp"
 #include "ldm/hal/stm32/in1in2_bridge.hpp"
 #include "ldm/hal/stm32/pwm_dir_bridge.hpp"
 #include "ldm/profile.hpp"
@@ -20,6 +23,9 @@ using namespace ldm::qemu_test;
 // What Reset_Handler must have set up before main (volatile: the compiler may not fold them).
 volatile std::uint32_t g_data_word = 0x1234'5678;  // .data, copied from flash
 volatile std::uint32_t g_bss_word;                 // .bss, zeroed
+// .noinit, left alone: QEMU's RAM starts zeroed, so a value written here before a reset would
+// show after it (test_fault_reset relies on that); here it only must be placed and writable.
+__attribute__((section(".noinit"))) volatile std::uint32_t g_noinit_word;
 struct Constructed {
   Constructed() noexcept : value{g_data_word + 1} {}  // not constant: runs from .init_array
   std::uint32_t value;
@@ -39,6 +45,7 @@ void check_timebase(std::uint32_t period) {
   check_eq("CR1.ARPE", t.CR1 & tim::CR1_ARPE, tim::CR1_ARPE);
   if constexpr (Timer::kKind == stm32::TimerKind::advanced) {
     check_eq("BDTR.MOE", t.BDTR & tim::BDTR_MOE, tim::BDTR_MOE);
+    check_eq("BDTR.OSSI (outputs driven low while off)", t.BDTR & tim::BDTR_OSSI, tim::BDTR_OSSI);
   }
 }
 
@@ -61,6 +68,11 @@ template <class Timer, unsigned Channel>
 std::uint32_t ccr() {
   return tim::ccr(Timer::regs(), Channel);
 }
+
+template <class B>
+constexpr bool kIsPwmDir = requires {
+  B::OutputsType::kChannel;
+};
 
 // The registers a PWM + DIR bridge must hold for (enabled, direction, compare).
 template <class Timer, unsigned Ch, class Dir, class En>
@@ -117,6 +129,18 @@ void check_setup(stm32::In1In2Bridge<Timer, C1, C2, En, kDecay>& b) {
 
 bool ok(Status s) { return s == Status::ok; }
 
+// The timer's counter: QEMU counts it from the last update event on without wrapping at ARR, so
+// a small value right after an operation shows that the operation forced an update.
+template <class Bridge>
+std::uint32_t counter(Bridge&) {
+  return Bridge::OutputsType::TimerType::regs().CNT;
+}
+void spin(std::uint32_t n) {
+  for (std::uint32_t i = 0; i < n; ++i) asm volatile("");
+}
+constexpr std::uint32_t kCounterRunning = 1000;   // counts since an update well before
+constexpr std::uint32_t kCounterRestarted = 100;  // a few instructions since the update
+
 // The HBridge API from power-on to off: every call's effect read back.
 template <class Bridge>
 void exercise(Bridge& b) {
@@ -129,19 +153,39 @@ void exercise(Bridge& b) {
   bool all_ok = ok(b.enable()) && ok(b.set_direction(Direction::forward)) && ok(b.set_compare(p / 4));
   expect_outputs(b, true, Direction::forward, p / 4);
 
-  section("  compare 0, reverse, compare 3*period/4");
+  section("  compare 0, reverse, compare 3*period/4 (the scheduler's reversal)");
+  spin(2000);
+  const std::uint32_t before_reversal = counter(b);
   all_ok = ok(b.set_compare(0)) && all_ok;
   expect_outputs(b, true, Direction::forward, 0);
-  all_ok = ok(b.set_direction(Direction::reverse)) && ok(b.set_compare(3 * p / 4)) && all_ok;
+  all_ok = ok(b.set_direction(Direction::reverse)) && all_ok;
+  const std::uint32_t after_reversal = counter(b);
+  all_ok = ok(b.set_compare(3 * p / 4)) && all_ok;
   expect_outputs(b, true, Direction::reverse, 3 * p / 4);
+  check_range("  CNT before the reversal (running)", before_reversal, kCounterRunning, 0xFFFF'FFFF);
+  if constexpr (kIsPwmDir<Bridge>) {
+    // Compare 0 must act before DIR turns: an update event, which restarts the counter.
+    check_range("  CNT once DIR turned (restarted by the update that loaded compare 0)", after_reversal, 0,
+                kCounterRestarted);
+  } else {
+    // IN1/IN2 changes both inputs at one period end: no update needed, none forced.
+    check_range("  CNT once the direction is set (no update: both inputs change at the period end)",
+                after_reversal, kCounterRunning, 0xFFFF'FFFF);
+  }
 
   section("  compare beyond the period clamps to 100 %");
   all_ok = ok(b.set_compare(p + 500)) && all_ok;
   expect_outputs(b, true, Direction::reverse, p);
 
-  section("  disable: outputs off, state kept");
+  section("  disable: outputs off at once, state kept");
+  spin(2000);
+  const std::uint32_t before_disable = counter(b);
   b.disable();
+  const std::uint32_t after_disable = counter(b);
   expect_outputs(b, false, Direction::reverse, p);
+  check_range("  CNT before disable (running)", before_disable, kCounterRunning, 0xFFFF'FFFF);
+  check_range("  CNT after disable (restarted: compare 0 loaded at once)", after_disable, 0,
+              kCounterRestarted);
   section("  compare 100 while disabled stays off");
   all_ok = ok(b.set_compare(100)) && all_ok;
   expect_outputs(b, false, Direction::reverse, 100);
@@ -190,11 +234,6 @@ using OtherIn1In2Slow = stm32::In1In2Bridge<Tim4, 1, 2, stm32::NoPin, stm32::Dec
 using OtherIn1In2Fast = stm32::In1In2Bridge<Tim4, 3, 4, stm32::NoPin, stm32::Decay::fast>;
 
 template <class B>
-constexpr bool kIsPwmDir = requires {
-  B::kChannel;
-};
-
-template <class B>
 void exercise_on_tim4(const char* title, std::uint32_t period) {
   static B bridge;
   section(title);
@@ -214,6 +253,8 @@ int main() {
   check_eq(".data word copied from flash", g_data_word, 0x1234'5678);
   check_eq(".bss word zeroed", g_bss_word, 0);
   check_eq("static constructor ran", g_constructed.value, 0x1234'5679);
+  g_noinit_word = 0xC0DE'0001;
+  check_eq(".noinit word writable", g_noinit_word, 0xC0DE'0001);
 
   const board::ClockReport clocks = board::init_clocks();
   sh::write("clock report: HSE ready ");
@@ -239,6 +280,11 @@ int main() {
     exercise_on_tim4<OtherPwmDir>("PWM + DIR bridge, TIM4 CH1:", 3000);
     exercise_on_tim4<OtherIn1In2Fast>("IN1/IN2 bridge, fast decay, TIM4 CH3/CH4:", 4200);
   }
+
+  // The F2/F4 freeze bits (the netduinos do not freeze their general-purpose PWM timer; see
+  // board.cpp): QEMU ignores DBGMCU, but a write must not fault.
+  ldm::hal::stm32::f2f4::freeze_on_debug_halt(ldm::hal::stm32::f2f4::DBG_TIM4_STOP, 0);
+  section("DBGMCU_APB1_FZ written (QEMU ignores it): no fault");
 
   board::watchdog().start();
   board::watchdog().feed();

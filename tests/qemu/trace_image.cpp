@@ -1,6 +1,7 @@
 // Firmware image: plays the fixed trace sequence through the firmware application on the real
-// STM32 backend from the tick interrupt, then prints every bridge call with its tick and the
-// final status over semihosting, exactly as ldm-trace-host prints them from the fake bridge.
+// STM32 backend from the tick interrupt, then prints the PWM period, the fewest events the
+// sequence must produce, every bridge call with its tick and the final status over semihosting,
+// exactly as ldm-trace-host prints them from the fake bridge.
 #include "board.hpp"
 #include "ldm/app.hpp"
 #include "ldm/hal/cortexm/irq.hpp"
@@ -49,6 +50,8 @@ int main() {
   char line[32];
   sh::write("period ");
   sh::write_dec(bridge.period_counts());
+  sh::write("\nminimum_events ");
+  sh::write_dec(trace::kMinTraceEvents);
   sh::write("\n");
   for (std::size_t i = 0; i < bridge.size(); ++i) {
     hal::format_event(bridge[i], line);

@@ -2,84 +2,75 @@
 // a GPIO the direction, another GPIO the driver's enable. Satisfies ldm::hal::HBridge.
 #pragma once
 
-#include <atomic>
 #include <cstdint>
 
 #include "ldm/hal/bridge.hpp"
+#include "ldm/hal/stm32/gated_bridge.hpp"
 #include "ldm/hal/stm32/pin.hpp"
 #include "ldm/hal/stm32/pwm_timer.hpp"
 
 namespace ldm::hal::stm32 {
 
-// `Timer` is a PwmTimer; `Channel` 1..4 drives the driver's PWM (or EN/IN) input, high for
-// `compare` counts of each period; `Dir` high means reverse; `En` high enables the driver.
-// The backend records what it wrote, because GPIO writes cannot be read back everywhere (QEMU).
-// disable() may interrupt any other member (a fault in a higher-priority interrupt): whatever
-// it interrupts, the bridge ends up off.
-template <class Timer, unsigned Channel, OutputPin Dir, OutputPin En>
-class PwmDirBridge {
+// `Timer` (a PwmTimer) channel `Channel` drives the driver's PWM (EN/IN) input, high for
+// `compare` counts of each period; `Dir` high means reverse.
+//
+// The compare register is preloaded: a value written acts at the next update event, the end of
+// the PWM period. A plain duty change may wait for it (glitch-free, at most one PWM period).
+// A direction change may not: "compare 0, then DIR" would drive the new direction at the old
+// duty until that update. So a reversal loads compare 0 at once (an update event), turns DIR
+// while the output is low, and the next duty, which then starts from a low output, is loaded at
+// once too: the new direction runs at the new duty from the reversal on, never at the old one.
+template <CompareTimer Timer, unsigned Channel, OutputPin Dir>
+class PwmDirOutputs {
  public:
   using TimerType = Timer;
   static constexpr unsigned kChannel = Channel;
 
-  // Starts the timer at `period_counts` (2 .. kMaxPwmPeriodCounts) per PWM period and leaves
-  // the bridge off, direction forward, compare 0. Call once, before any other member.
-  void init(std::uint32_t period_counts) noexcept {
-    En::write(false);
-    period_ = period_counts;
-    Timer::template start<Channel>(period_counts);  // compare 0
-    compare_ = 0;
-    direction_ = Direction::forward;
+  void start(std::uint32_t period_counts) noexcept {
+    Timer::template start<Channel>(period_counts);  // compare 0, loaded: the output is low
     Dir::write(false);
-    disable();
+    reverse_ = false;
+    high_ = false;
   }
 
-  std::uint32_t period_counts() const noexcept { return period_; }
-
-  // Compare in 0 .. period_counts() (larger values clamp). While disabled it is only recorded:
-  // the output stays low until enable().
-  Status set_compare(std::uint32_t compare) noexcept {
-    compare_ = compare > period_ ? period_ : compare;
-    if (enabled_.load(std::memory_order_relaxed)) {
-      Timer::template set_compare<Channel>(compare_);
-      if (!enabled_.load()) Timer::template set_compare<Channel>(0);  // disable() came in between
+  void drive(std::uint32_t period, std::uint32_t compare, Direction d) noexcept {
+    drive_direction(period, compare, d);
+    drive_compare(period, compare, d);
+  }
+  void drive_direction(std::uint32_t /*period*/, std::uint32_t /*compare*/, Direction d) noexcept {
+    const bool reverse = d == Direction::reverse;
+    if (reverse == reverse_) return;
+    Timer::template set_compare<Channel>(0);
+    Timer::force_update();  // the 0 acts now: the output is low before DIR turns
+    Dir::write(reverse);
+    reverse_ = reverse;
+    high_ = false;
+  }
+  void drive_compare(std::uint32_t /*period*/, std::uint32_t compare, Direction /*d*/) noexcept {
+    Timer::template set_compare<Channel>(compare);  // acts at the end of this PWM period...
+    if (!high_ && compare != 0) {
+      // ...unless the output is known to be low for the whole period (after a reversal or off()):
+      // then starting the new duty at once is glitch-free, and the stage starts on its tick
+      // rather than up to a PWM period later.
+      Timer::force_update();
+      high_ = true;
     }
-    return Status::ok;
-  }
-  Status set_direction(Direction d) noexcept {
-    direction_ = d;
-    Dir::write(d == Direction::reverse);
-    return Status::ok;
-  }
-  Status enable() noexcept {
-    enabled_.store(true);
-    Timer::template set_compare<Channel>(compare_);
-    En::write(true);
-    if (!enabled_.load()) force_off();  // disable() came in between
-    return Status::ok;
-  }
-  // Driver enable low first, then the PWM output low too, in case EN is not wired.
-  void disable() noexcept {
-    enabled_.store(false);
-    force_off();
   }
 
-  // What the backend last wrote (tests read these back).
-  Direction direction() const noexcept { return direction_; }
-  bool enabled() const noexcept { return enabled_.load(std::memory_order_relaxed); }
-  std::uint32_t compare() const noexcept { return compare_; }
+  void off() noexcept {
+    Timer::template set_compare<Channel>(0);
+    Timer::force_update();
+    high_ = false;
+  }
 
  private:
-  static void force_off() noexcept {
-    En::write(false);
-    Timer::template set_compare<Channel>(0);
-  }
-
-  std::uint32_t period_ = 0;
-  std::uint32_t compare_ = 0;
-  Direction direction_ = Direction::forward;
-  std::atomic<bool> enabled_{false};
+  bool reverse_ = false;  // the level written to Dir
+  // False when the compare in use is known to be 0 (loaded by an update): the output is low.
+  bool high_ = false;
 };
+
+template <CompareTimer Timer, unsigned Channel, OutputPin Dir, OutputPin En>
+using PwmDirBridge = GatedBridge<PwmDirOutputs<Timer, Channel, Dir>, En>;
 
 static_assert(HBridge<PwmDirBridge<PwmTimer<tim::TIM3_BASE, TimerKind::general>, 1, NoPin, NoPin>>);
 

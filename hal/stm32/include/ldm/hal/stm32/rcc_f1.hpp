@@ -22,6 +22,7 @@ struct RccRegisters {
   Reg CSR;       // 0x24
 };
 static_assert(offsetof(RccRegisters, APB1ENR) == 0x1C);
+static_assert(offsetof(RccRegisters, CSR) == 0x24);
 
 inline constexpr std::uintptr_t RCC_BASE = 0x4002'1000;
 inline RccRegisters& rcc() noexcept { return block_at<RccRegisters>(RCC_BASE); }
@@ -56,6 +57,15 @@ inline constexpr std::uint32_t APB2ENR_TIM1EN = 1u << 11;
 inline constexpr std::uint32_t APB1ENR_TIM2EN = 1u << 0;
 inline constexpr std::uint32_t APB1ENR_TIM3EN = 1u << 1;
 inline constexpr std::uint32_t APB1ENR_TIM4EN = 1u << 2;
+
+// CSR: the reset flags (what caused the last reset) stay set until RMVF clears them.
+inline constexpr std::uint32_t CSR_RMVF = 1u << 24;
+inline constexpr std::uint32_t CSR_PINRSTF = 1u << 26;   // NRST pin (every reset drives it)
+inline constexpr std::uint32_t CSR_PORRSTF = 1u << 27;   // power-on / power-down
+inline constexpr std::uint32_t CSR_SFTRSTF = 1u << 28;   // SYSRESETREQ (firmware or debugger)
+inline constexpr std::uint32_t CSR_IWDGRSTF = 1u << 29;  // independent watchdog
+inline constexpr std::uint32_t CSR_WWDGRSTF = 1u << 30;  // window watchdog
+inline constexpr std::uint32_t CSR_LPWRRSTF = 1u << 31;  // low-power management
 
 struct FlashRegisters {
   Reg ACR;  // 0x00

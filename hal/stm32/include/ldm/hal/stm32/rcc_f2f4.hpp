@@ -27,9 +27,20 @@ struct RccRegisters {
   Reg reserved2;     // 0x3C
   Reg APB1ENR;       // 0x40
   Reg APB2ENR;       // 0x44
+  Reg reserved3[2];  // 0x48
+  Reg AHB1LPENR;     // 0x50
+  Reg AHB2LPENR;     // 0x54
+  Reg AHB3LPENR;     // 0x58
+  Reg reserved4;     // 0x5C
+  Reg APB1LPENR;     // 0x60
+  Reg APB2LPENR;     // 0x64
+  Reg reserved5[2];  // 0x68
+  Reg BDCR;          // 0x70
+  Reg CSR;           // 0x74
 };
 static_assert(offsetof(RccRegisters, AHB1ENR) == 0x30);
 static_assert(offsetof(RccRegisters, APB1ENR) == 0x40);
+static_assert(offsetof(RccRegisters, CSR) == 0x74);
 
 inline constexpr std::uintptr_t RCC_BASE = 0x4002'3800;
 inline RccRegisters& rcc() noexcept { return block_at<RccRegisters>(RCC_BASE); }
@@ -63,6 +74,17 @@ inline constexpr std::uint32_t APB1ENR_TIM2EN = 1u << 0;
 inline constexpr std::uint32_t APB1ENR_TIM3EN = 1u << 1;
 inline constexpr std::uint32_t APB1ENR_TIM4EN = 1u << 2;
 inline constexpr std::uint32_t APB1ENR_TIM5EN = 1u << 3;
+
+// CSR: the reset flags (what caused the last reset) stay set until RMVF clears them. As on F1,
+// plus BORRSTF.
+inline constexpr std::uint32_t CSR_RMVF = 1u << 24;
+inline constexpr std::uint32_t CSR_BORRSTF = 1u << 25;   // brown-out (also set by power-on)
+inline constexpr std::uint32_t CSR_PINRSTF = 1u << 26;   // NRST pin (every reset drives it)
+inline constexpr std::uint32_t CSR_PORRSTF = 1u << 27;   // power-on / power-down
+inline constexpr std::uint32_t CSR_SFTRSTF = 1u << 28;   // SYSRESETREQ (firmware or debugger)
+inline constexpr std::uint32_t CSR_IWDGRSTF = 1u << 29;  // independent watchdog
+inline constexpr std::uint32_t CSR_WWDGRSTF = 1u << 30;  // window watchdog
+inline constexpr std::uint32_t CSR_LPWRRSTF = 1u << 31;  // low-power management
 
 struct FlashRegisters {
   Reg ACR;  // 0x00

@@ -49,6 +49,7 @@ inline constexpr std::uint32_t CR1_URS = 1u << 2;
 inline constexpr std::uint32_t CR1_ARPE = 1u << 7;
 inline constexpr std::uint32_t DIER_UIE = 1u << 0;
 inline constexpr std::uint32_t SR_UIF = 1u << 0;
+// Update generation: reloads PSC, ARR and every preloaded CCR now and restarts the counter at 0.
 inline constexpr std::uint32_t EGR_UG = 1u << 0;
 
 // CCMR1/CCMR2 hold two channels each, 8 bits per channel (output compare mode).
@@ -61,6 +62,11 @@ inline constexpr std::uint32_t CCMR_CCxS_MASK = 0b11u << 0;  // 00: channel is a
 inline constexpr std::uint32_t CCER_CCxE = 1u << 0;
 inline constexpr std::uint32_t CCER_CCxP = 1u << 1;
 
+// Advanced timers. MOE: main output enable; while it is 0 (written 0, or a debug halt freezing
+// the counter with DBG_TIMx_STOP set) the outputs are off at once: with OSSI set the timer keeps
+// driving them at their idle level (CR2 OISx, bits 8, 10, 12, 14), with OSSI clear it releases
+// them to the GPIO controller (no defined level on an alternate-function pin; RM0008 section
+// 14, debug mode and the output control table; RM0033 and RM0090 alike).
 inline constexpr std::uint32_t BDTR_OSSI = 1u << 10;
 inline constexpr std::uint32_t BDTR_OSSR = 1u << 11;
 inline constexpr std::uint32_t BDTR_MOE = 1u << 15;

@@ -1,0 +1,10 @@
+# Host tests of the STM32 register backends and of the boards' start-cause decode. The backends
+# are templates over their timer and pins, so recording fakes that model the compare preload
+# stand in for the registers; the decode is a pure function.
+set(LDM_STM32_INCLUDE ${PROJECT_SOURCE_DIR}/hal/stm32/include)
+
+ldm_add_test(test_stm32_bridges SOURCES test_stm32_bridges.cpp LIBS ldm_firmware ldm_hal)
+target_include_directories(test_stm32_bridges PRIVATE ${LDM_STM32_INCLUDE})
+
+ldm_add_test(test_start_cause SOURCES test_start_cause.cpp LIBS ldm_firmware ldm_hal)
+target_include_directories(test_start_cause PRIVATE ${LDM_STM32_INCLUDE} ${PROJECT_SOURCE_DIR}/boards/common)
