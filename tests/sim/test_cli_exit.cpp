@@ -56,16 +56,15 @@ CliResult run_sim_to(const std::vector<std::string>& args, const std::string& st
   return r;
 }
 
+// The sanitizers reserve terabytes of address space, so a limit on it cannot be set there: the
+// out-of-memory test exists in the unsanitized build only (the test command runs both builds),
+// instead of being reported as skipped.
 #if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
-constexpr bool kSanitized = true;  // the sanitizers reserve terabytes of address space
+#define LDM_TEST_SANITIZED 1
 #elif defined(__has_feature)
 #if __has_feature(address_sanitizer) || __has_feature(thread_sanitizer)
-constexpr bool kSanitized = true;
-#else
-constexpr bool kSanitized = false;
+#define LDM_TEST_SANITIZED 1
 #endif
-#else
-constexpr bool kSanitized = false;
 #endif
 
 void expect_one_line_runtime_failure(const CliResult& r, const char* mentions) {
@@ -84,14 +83,15 @@ TEST(CliExitStatus, PlantModelBreakdownExitsOne) {
   EXPECT_EQ(r.out, "");
 }
 
+#if !defined(LDM_TEST_SANITIZED)
 TEST(CliExitStatus, OutOfMemoryExitsOne) {
-  if (kSanitized) GTEST_SKIP() << "an address-space limit cannot be set under the sanitizers";
   // 2e6 ticks keep 2e6 samples (80 MB) in memory: more than 64 MB of address space allows.
   const CliResult r = run_sim_to({"--duration-ms", "200000", "--target-mm", "10", "--inductance", "0",
                                   "--back-emf", "0", "--friction", "0"},
                                  "", rlim_t{64} << 20);
   expect_one_line_runtime_failure(r, "out of memory");
 }
+#endif
 
 TEST(CliExitStatus, UnwritableStdoutExitsOne) {
   for (const std::vector<std::string>& args : std::vector<std::vector<std::string>>{
