@@ -8,6 +8,16 @@ ldm_add_test(test_planner
   SOURCES test_planner.cpp
   LIBS ldm_firmware ldm_hal_fake ldm_plant ldm_analysis)
 
+# The planner's stages, each on its own, against the exact host plant and the continuous optimum.
+ldm_add_test(test_planner_stages
+  SOURCES test_planner_stages.cpp
+  LIBS ldm_firmware ldm_plant ldm_analysis)
+
+# The randomized planner sweep (fixed seeds, bounded count) on the exact host plant.
+ldm_add_test(test_sweep
+  SOURCES test_sweep.cpp
+  LIBS ldm_firmware ldm_plant ldm_analysis)
+
 # The application against the exact host plant: commands, plans, faults, refusals.
 ldm_add_test(test_app
   SOURCES test_app.cpp

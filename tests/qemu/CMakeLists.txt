@@ -50,3 +50,11 @@ if(LDM_BOARD STREQUAL "netduino2")
   set_tests_properties(${LDM_BOARD}.plan_deadline PROPERTIES TIMEOUT 120 LABELS qemu
                        ENVIRONMENT LDM_QEMU_ICOUNT_SHIFT=4)
 endif()
+
+# The time-optimal generator's instruction budgets on the Cortex-M3, whole and per stage, and
+# Model::step's cost (test_planner_budget.cpp).
+if(LDM_BOARD STREQUAL "netduino2")
+  ldm_add_image(test_planner_budget BOARD ${LDM_BOARD} SOURCES test_planner_budget.cpp)
+  add_test(NAME ${LDM_BOARD}.planner_budget COMMAND test_planner_budget)
+  set_tests_properties(${LDM_BOARD}.planner_budget PROPERTIES TIMEOUT 120 LABELS qemu)
+endif()

@@ -1,19 +1,39 @@
 // Fixed-point helpers: Q-format multiply with rounding, saturation, integer square root.
-// Integer-only and freestanding; every helper states the range it is exact over.
+// Integer-only and freestanding. Every helper states the range it is exact over; outside it,
+// the helpers that say so saturate, and none has undefined behaviour for any argument.
 #pragma once
 
 #include <cstdint>
 
 namespace ldm::fx {
 
-// Round-to-nearest arithmetic shift right of a signed 64-bit value (ties away from zero).
-constexpr std::int64_t shift_round(std::int64_t v, unsigned shift) {
-  if (shift == 0) return v;
-  const std::int64_t half = std::int64_t{1} << (shift - 1);
-  return v >= 0 ? (v + half) >> shift : -((-v + half) >> shift);
+// |v| as an unsigned value: exact for every int64, INT64_MIN included (2^63).
+constexpr std::uint64_t magnitude(std::int64_t v) {
+  return v < 0 ? std::uint64_t{0} - static_cast<std::uint64_t>(v) : static_cast<std::uint64_t>(v);
 }
 
-// a * b / 2^frac, rounded. Exact while |a * b| < 2^63.
+// A magnitude with a sign, back to int64; saturates to INT64_MAX / INT64_MIN beyond them.
+constexpr std::int64_t signed_of(std::uint64_t mag, bool negative) {
+  constexpr std::uint64_t kMax = static_cast<std::uint64_t>(INT64_MAX);
+  if (!negative) return mag > kMax ? INT64_MAX : static_cast<std::int64_t>(mag);
+  return mag > kMax ? INT64_MIN : -static_cast<std::int64_t>(mag);
+}
+
+// |v|, saturating: abs64(INT64_MIN) is INT64_MAX (the only value whose magnitude has no int64).
+constexpr std::int64_t abs64(std::int64_t v) { return signed_of(magnitude(v), false); }
+
+// v / 2^shift rounded to nearest, ties away from zero: exact for every int64 and shift < 64
+// (no intermediate overflows); shift >= 64 gives 0.
+constexpr std::int64_t shift_round(std::int64_t v, unsigned shift) {
+  if (shift == 0) return v;
+  if (shift >= 64) return 0;
+  const std::uint64_t a = magnitude(v);
+  const std::uint64_t q = (a >> shift) + ((a >> (shift - 1)) & 1u);  // <= 2^62 + 1 for shift >= 1
+  return v < 0 ? -static_cast<std::int64_t>(q) : static_cast<std::int64_t>(q);
+}
+
+// a * b / 2^frac, rounded. Requires |a * b| < 2^63 (the product is formed in int64); the
+// planner's and model's uses are far inside it (see the callers).
 constexpr std::int64_t mul_q(std::int64_t a, std::int64_t b, unsigned frac) {
   return shift_round(a * b, frac);
 }
@@ -26,8 +46,6 @@ constexpr std::int32_t saturate_i32(std::int64_t v) {
 }
 
 constexpr bool fits_i32(std::int64_t v) { return v >= INT32_MIN && v <= INT32_MAX; }
-
-constexpr std::int64_t abs64(std::int64_t v) { return v < 0 ? -v : v; }
 
 // floor(sqrt(v)) for any 64-bit unsigned value; 32 iterations, no division.
 constexpr std::uint32_t isqrt(std::uint64_t v) {
@@ -51,42 +69,97 @@ constexpr unsigned bit_length(std::uint64_t v) {
   return v == 0 ? 0u : 64u - static_cast<unsigned>(__builtin_clzll(v));
 }
 
-// Signed division rounded to nearest; d != 0.
+// n / d rounded to nearest, ties away from zero: exact for every n and d != 0, except
+// INT64_MIN / -1 (2^63), which saturates to INT64_MAX. d == 0 saturates by the sign of n
+// (0 for n == 0).
 constexpr std::int64_t div_round(std::int64_t n, std::int64_t d) {
   const bool neg = (n < 0) != (d < 0);
-  const std::int64_t an = abs64(n);
-  const std::int64_t ad = abs64(d);
-  const std::int64_t q = (an + ad / 2) / ad;
-  return neg ? -q : q;
+  const std::uint64_t an = magnitude(n);
+  if (d == 0) return an == 0 ? 0 : (n < 0 ? INT64_MIN : INT64_MAX);
+  const std::uint64_t ad = magnitude(d);
+  // an + ad / 2 <= 2^63 + 2^62: no wrap in 64 unsigned bits.
+  return signed_of((an + ad / 2) / ad, neg);
 }
 
 }  // namespace ldm::fx
 
 namespace ldm::fx {
 
-// Division of several numerators by one divisor through a single reciprocal: one 64-bit
-// division, then a 32 x 32 -> 64-bit multiply per quotient. Relative error below 2^-30.
+// Division of several numerators by one divisor through a single reciprocal: a 31-bit inverse
+// of the divisor (one 32-bit division and a Newton step, no 64-bit division), then one
+// 32 x 32 -> 64-bit multiply per quotient.
 class Reciprocal {
  public:
-  // d != 0.
+  // Any d != 0 (d == 0 is treated as 1).
   constexpr explicit Reciprocal(std::int64_t d) : neg_{d < 0} {
-    const std::uint64_t a = static_cast<std::uint64_t>(d < 0 ? -d : d);
-    // Normalise |d| into [2^30, 2^31): |d| ~= dn * 2^exp_.
-    const int bits = static_cast<int>(bit_length(a));
-    exp_ = bits - 31;
-    const std::uint64_t dn = exp_ >= 0 ? a >> exp_ : a << -exp_;
-    inv_ = static_cast<std::uint32_t>(((std::uint64_t{1} << 62) - 1) / dn);  // < 2^32
+    std::uint64_t a = magnitude(d);
+    if (a == 0) a = 1;
+    // Normalise |d| into [2^30, 2^31): |d| ~= dn * 2^exp_, dn rounded when bits are dropped.
+    exp_ = static_cast<int>(bit_length(a)) - 31;
+    std::uint32_t dn;
+    if (exp_ > 0) {
+      const std::uint64_t r = (a + (std::uint64_t{1} << (exp_ - 1))) >> exp_;
+      if (r >> 31 != 0) {  // rounding carried into bit 31
+        dn = 1u << 30;
+        ++exp_;
+      } else {
+        dn = static_cast<std::uint32_t>(r);
+      }
+    } else {
+      dn = static_cast<std::uint32_t>(a << -exp_);
+    }
+    inv_ = inverse(dn);
   }
-  // n * 2^sh / d, truncated; |n| < 2^63, the quotient must fit in 62 bits.
+  // n * 2^sh / d rounded to nearest, within 1/2 + |n * 2^sh / d| * 2^-29 of the exact value, so
+  // exact for the integer quotients below 2^28. Any int64 n and |sh| < 64; a result beyond
+  // int64 saturates.
   constexpr std::int64_t div(std::int64_t n, int sh) const {
-    const bool neg = (n < 0) != neg_;
-    const std::uint64_t a = static_cast<std::uint64_t>(n < 0 ? -n : n);
-    const int t = static_cast<int>(bit_length(a)) - 32;  // keep 32 significant bits of n
-    const std::uint32_t an = static_cast<std::uint32_t>(t > 0 ? a >> t : a);
-    const std::uint64_t p = std::uint64_t{an} * inv_;
-    const int right = 62 + exp_ - sh - (t > 0 ? t : 0);
-    const std::uint64_t q = right >= 0 ? (right >= 64 ? 0 : p >> right) : p << -right;
-    return neg ? -static_cast<std::int64_t>(q) : static_cast<std::int64_t>(q);
+    const std::uint64_t a = magnitude(n);
+    const auto hi = static_cast<std::uint32_t>(a >> 32);
+    // The top 32 bits of |n| (truncated, relative error below 2^-31): |n| ~= an * 2^dropped.
+    std::uint32_t an;
+    int dropped;
+    if (hi != 0) {
+      const int lead = static_cast<int>(bit_length(hi));  // 1..32
+      dropped = lead;
+      an = static_cast<std::uint32_t>(a >> lead);
+    } else {
+      an = static_cast<std::uint32_t>(a);
+      dropped = 0;
+    }
+    const std::uint64_t p = std::uint64_t{an} * inv_;  // < 2^63: q = p * 2^(sh + dropped - exp_ - 61)
+    const int right = 61 + exp_ - sh - dropped;
+    std::uint64_t q;
+    if (right > 0) {
+      q = right >= 64 ? 0 : ((p >> (right - 1)) + 1) >> 1;
+    } else {
+      q = right <= -63 || (p >> (63 + right)) != 0 ? (p == 0 ? 0 : ~std::uint64_t{0}) : p << -right;
+    }
+    return signed_of(q, neg_ != (n < 0));
+  }
+
+  // round(2^61 / dn) for dn in [2^30, 2^31): a 16-bit estimate by one 32-bit division, one
+  // Newton step to 30 bits, then the exact correction by the remainder.
+  static constexpr std::uint32_t inverse(std::uint32_t dn) {
+    const std::uint32_t x0 = 0xFFFF'FFFFu / (dn >> 15);  // ~ 2^47 / dn, 16 bits, <= 2^17
+    std::uint64_t x = std::uint64_t{x0} << 14;           // ~ 2^61 / dn, within 2^-14 relative
+    // x += x (2^61 - dn x) / 2^61, with the error term kept in 64 bits (|e| < 2^48).
+    const auto e = static_cast<std::int64_t>((std::uint64_t{1} << 61) - std::uint64_t{dn} * x);
+    const std::int64_t corr = static_cast<std::int64_t>(x) * (e >> 16) >> 45;  // |x (e >> 16)| < 2^63
+    x = static_cast<std::uint64_t>(static_cast<std::int64_t>(x) + corr);
+    // Now within a few units: settle on round(2^61 / dn) by the remainder r = 2^61 - dn x.
+    // round: -dn / 2 <= r < dn / 2 (ties up).
+    std::int64_t r = static_cast<std::int64_t>((std::uint64_t{1} << 61) - std::uint64_t{dn} * x);
+    const std::int64_t d = dn;
+    while (2 * r >= d) {
+      ++x;
+      r -= d;
+    }
+    while (2 * r < -d) {
+      --x;
+      r += d;
+    }
+    return static_cast<std::uint32_t>(x);
   }
 
  private:

@@ -8,24 +8,34 @@
 namespace ldm {
 
 // A signed PWM duty in Q16: 65536 is +100 %, -65536 is -100 %. Sign is the bridge direction.
+// Any int32 can be held (is_valid() tells the playable ones, within +-100 %); arithmetic on
+// duties saturates at +-(2^31 - 1), so it never wraps.
 class Duty {
  public:
   static constexpr std::int32_t kOne = 65536;
   constexpr Duty() = default;
   static constexpr Duty from_q16(std::int32_t q16) { return Duty{q16}; }
-  // Duty in hundredths of a percent (1500 = 15 %), exact.
+  // Duty in hundredths of a percent (1500 = 15 %), rounded to the nearest Q16 step (ties away
+  // from zero): exact for |centi_pct| <= 327'679'999 (|q16| < 2^31); beyond that it saturates
+  // to +-(2^31 - 1).
   static constexpr Duty from_centi_pct(std::int32_t centi_pct) {
-    const std::int64_t num = std::int64_t{centi_pct} * kOne;
-    return Duty{static_cast<std::int32_t>(num >= 0 ? (num + 5000) / 10000 : -((-num + 5000) / 10000))};
+    const std::int64_t num = std::int64_t{centi_pct} * kOne;  // |num| < 2^47
+    const std::int64_t q = num >= 0 ? (num + 5000) / 10000 : -((-num + 5000) / 10000);
+    return Duty{q > INT32_MAX ? INT32_MAX : q < -INT32_MAX ? -INT32_MAX : static_cast<std::int32_t>(q)};
   }
   static constexpr Duty full() { return Duty{kOne}; }
   constexpr std::int32_t q16() const { return q16_; }
-  constexpr Duty operator-() const { return Duty{-q16_}; }
-  constexpr Duty magnitude() const { return Duty{q16_ < 0 ? -q16_ : q16_}; }
-  // Clamp into [-limit, +limit]; limit must be non-negative.
+  // -d; -INT32_MIN saturates to INT32_MAX.
+  constexpr Duty operator-() const { return Duty{q16_ == INT32_MIN ? INT32_MAX : -q16_}; }
+  // |d|; |INT32_MIN| saturates to INT32_MAX.
+  constexpr Duty magnitude() const { return q16_ < 0 ? -*this : *this; }
+  // Clamp into [-limit, +limit]; limit must be non-negative (a negative one clamps to its
+  // negation, wrapped, never undefined behaviour). As cheap as the plain form: it runs in the
+  // tick at each stage change.
   constexpr Duty clamped(Duty limit) const {
     if (q16_ > limit.q16_) return limit;
-    if (q16_ < -limit.q16_) return -limit;
+    const Duty low{wrap_negate(limit.q16_)};
+    if (q16_ < low.q16_) return low;
     return *this;
   }
   constexpr bool is_valid() const { return q16_ >= -kOne && q16_ <= kOne; }
@@ -33,6 +43,13 @@ class Duty {
 
  private:
   constexpr explicit Duty(std::int32_t q16) : q16_{q16} {}
+  // -v by two's complement (INT32_MIN stays INT32_MIN), without the signed overflow.
+  static constexpr std::int32_t wrap_negate(std::int32_t v) {
+    const std::uint32_t n = 0u - static_cast<std::uint32_t>(v);
+    return n <= static_cast<std::uint32_t>(INT32_MAX)
+               ? static_cast<std::int32_t>(n)
+               : static_cast<std::int32_t>(n - 0x80000000u) + INT32_MIN;
+  }
   std::int32_t q16_ = 0;
 };
 
