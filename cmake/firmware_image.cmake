@@ -79,12 +79,16 @@ get_filename_component(LDM_BOARDS_COMMON_DIR ${CMAKE_CURRENT_LIST_DIR}/../boards
 
 # Flags for everything that runs on the MCU. -Os: the bluepill's 16 KiB budget matters more
 # than speed, and the instruction budgets are measured on the same code that ships.
+# Link-time optimisation: the core is header-only, but the board's objects (clocks, wiring,
+# handlers) and each image's main meet only at the link; across them LTO saves about 500 bytes
+# of the bluepill's 16 KiB and a few instructions of the tick (what the budgets count).
 set(LDM_FIRMWARE_COMPILE_OPTIONS
-  -Os -g
+  -Os -g -flto
   -ffunction-sections -fdata-sections
   -fno-exceptions -fno-rtti -fno-threadsafe-statics
   -fno-common)
 set(LDM_FIRMWARE_LINK_OPTIONS
+  -Os -flto
   -nostartfiles --specs=nano.specs --specs=nosys.specs
   -Wl,--gc-sections -Wl,--no-warn-rwx-segments)
 

@@ -34,9 +34,6 @@ set_tests_properties(${LDM_BOARD}.trace_matches_host PROPERTIES TIMEOUT 60 LABEL
 
 # Instruction budgets on the Cortex-M3 (netduino2, the bluepill's core).
 if(LDM_BOARD STREQUAL "netduino2")
-  ldm_add_image(test_budgets BOARD ${LDM_BOARD} SOURCES test_budgets.cpp)
-  add_test(NAME ${LDM_BOARD}.budgets COMMAND test_budgets)
-  set_tests_properties(${LDM_BOARD}.budgets PROPERTIES TIMEOUT 60 LABELS qemu)
   # The whole tick handler of the application image, over the trace sequence.
   ldm_add_image(test_tick_budget BOARD ${LDM_BOARD} SOURCES test_tick_budget.cpp)
   target_include_directories(test_tick_budget PRIVATE ${PROJECT_SOURCE_DIR}/tests/common)

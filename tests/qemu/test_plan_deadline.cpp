@@ -1,18 +1,18 @@
 // The planning deadline at a realistic instruction rate (netduino2, Cortex-M3): QEMU runs this
-// image with -icount shift=4, 62.5 million instructions per second of virtual time, about what a
-// 72 MHz Cortex-M3 does from flash with wait states. The SysTick tick runs at its real period
-// (100 us: 6 250 instructions), the application's tick handler on it (boards/common/
-// application.hpp, what ships), planning in the main loop, and the commands arrive from a second,
-// lower-priority interrupt, as CAN frames would: the tick pends it (an unused device interrupt,
-// its vector in a RAM table) and it submits the commands whose tick has come. (QEMU's STM32
-// timers cannot interrupt periodically: their model stops or stretches its alarm.) Scenarios: the application
-// with the trace sequence (tests/common/trace_sequence.hpp), then a second App (same code, TIM4 bridge, pins
-// unwired) on slow plants that make the generator work hardest: w 5 rad/s with zeta 0.3, 1.5 (heavy damping)
-// and 0, full-stroke moves to near the holdable limit and retargets from moving states; and, at
-// a 100 % duty limit, the family the budget sweep (test_budgets.cpp) finds costliest: a short
-// move near 60 % of the reach, retargeted back to its start a third of the way in.
-// A plan that misses its start tick is dropped by the scheduler and counted (Status::late); the
-// test fails unless none does. Prints the figures; the TIM2 counter gives virtual nanoseconds.
+// image with -icount shift=4, 62.5 million instructions per second of virtual time, about what a 72
+// MHz Cortex-M3 does from flash with wait states. The SysTick tick runs at its real period (100 us:
+// 6 250 instructions), the application's tick handler on it (boards/common/application.hpp, what
+// ships), planning in the main loop, and the commands arrive from a second, lower-priority
+// interrupt, as CAN frames would: the tick pends it (an unused device interrupt, its vector in a
+// RAM table) and it submits the commands whose tick has come. (QEMU's STM32 timers cannot interrupt
+// periodically: their model stops or stretches its alarm.) Scenarios: the application with the
+// trace sequence (tests/common/trace_sequence.hpp), then a second App (same code, TIM4 bridge, pins
+// unwired) on slow plants that make the generator work hardest: w 5 rad/s with zeta 0.3, 1.5 (heavy
+// damping) and 0, full-stroke moves to near the holdable limit and retargets from moving states;
+// and, at a 100 % duty limit, the family the generator's budget sweep (test_planner_budget.cpp)
+// finds costliest: a short move near 60 % of the reach, retargeted back to its start a third of the
+// way in. A plan that misses its start tick is dropped by the scheduler and counted (Status::late);
+// the test fails unless none does. Prints the figures; the TIM2 counter gives virtual nanoseconds.
 #include <array>
 #include <atomic>
 #include <cstdint>
