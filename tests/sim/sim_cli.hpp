@@ -14,8 +14,15 @@ struct CliResult {
   std::string err;
 };
 
+// How to run it: stdout to a given file instead of captured (e.g. /dev/full; `out` then stays
+// empty), and a limit on the child's address space in bytes (0: none).
+struct RunOptions {
+  std::string stdout_path;
+  unsigned long long address_limit = 0;
+};
+
 // Runs ldm-sim with `args` (no shell: each is one argv entry).
-CliResult run_sim(const std::vector<std::string>& args);
+CliResult run_sim(const std::vector<std::string>& args, const RunOptions& options = {});
 
 // A fresh empty directory under the system temp dir, removed by the destructor.
 class TempDir {

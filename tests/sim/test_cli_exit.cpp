@@ -1,16 +1,9 @@
 // ldm-sim's exit status tells a runtime failure (1: the plant model broke down, out of memory,
 // stdout cannot be written, the paper's output folder cannot be made) from bad input (2), and
 // a value at its documented maximum is accepted.
-#include <fcntl.h>
 #include <gtest/gtest.h>
-#include <sys/resource.h>
-#include <sys/wait.h>
-#include <unistd.h>
 
-#include <cerrno>
-#include <cstdlib>
 #include <filesystem>
-#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -18,43 +11,6 @@
 
 namespace ldm::sim::test {
 namespace {
-
-// Like run_sim, with stdout sent to `stdout_path` (e.g. /dev/full) and, when address_limit is
-// not 0, the child's address space limited to that many bytes.
-CliResult run_sim_to(const std::vector<std::string>& args, const std::string& stdout_path,
-                     rlim_t address_limit = 0) {
-  TempDir dir;
-  const std::string out_path = stdout_path.empty() ? (dir / "stdout").string() : stdout_path;
-  const std::string err_path = (dir / "stderr").string();
-  std::vector<std::string> argv_text{LDM_SIM_EXE};
-  argv_text.insert(argv_text.end(), args.begin(), args.end());
-  std::vector<char*> argv;
-  for (std::string& a : argv_text) argv.push_back(a.data());
-  argv.push_back(nullptr);
-  const pid_t pid = fork();
-  if (pid < 0) throw std::runtime_error("fork failed");
-  if (pid == 0) {
-    // The child: only async-signal-safe calls until exec.
-    const int out = open(out_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    const int err = open(err_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    if (out < 0 || err < 0 || dup2(out, STDOUT_FILENO) < 0 || dup2(err, STDERR_FILENO) < 0) _exit(126);
-    if (address_limit != 0) {
-      const rlimit limit{address_limit, address_limit};
-      if (setrlimit(RLIMIT_AS, &limit) != 0) _exit(126);
-    }
-    execv(argv[0], argv.data());
-    _exit(127);
-  }
-  int status = 0;
-  while (waitpid(pid, &status, 0) < 0) {
-    if (errno != EINTR) throw std::runtime_error("waitpid failed");
-  }
-  CliResult r;
-  r.status = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + (WIFSIGNALED(status) ? WTERMSIG(status) : 0);
-  if (stdout_path.empty()) r.out = read_text(out_path);
-  r.err = read_text(err_path);
-  return r;
-}
 
 // The sanitizers reserve terabytes of address space, so a limit on it cannot be set there: the
 // out-of-memory test exists in the unsanitized build only (the test command runs both builds),
@@ -86,9 +42,9 @@ TEST(CliExitStatus, PlantModelBreakdownExitsOne) {
 #if !defined(LDM_TEST_SANITIZED)
 TEST(CliExitStatus, OutOfMemoryExitsOne) {
   // 2e6 ticks keep 2e6 samples (80 MB) in memory: more than 64 MB of address space allows.
-  const CliResult r = run_sim_to({"--duration-ms", "200000", "--target-mm", "10", "--inductance", "0",
-                                  "--back-emf", "0", "--friction", "0"},
-                                 "", rlim_t{64} << 20);
+  const CliResult r = run_sim({"--duration-ms", "200000", "--target-mm", "10", "--inductance", "0",
+                               "--back-emf", "0", "--friction", "0"},
+                              RunOptions{"", 64ull << 20});
   expect_one_line_runtime_failure(r, "out of memory");
 }
 #endif
@@ -96,7 +52,7 @@ TEST(CliExitStatus, OutOfMemoryExitsOne) {
 TEST(CliExitStatus, UnwritableStdoutExitsOne) {
   for (const std::vector<std::string>& args : std::vector<std::vector<std::string>>{
            {"--help"}, {"--version"}, {"paper", "--help"}, {"--target-mm", "10", "--duration-ms", "20"}}) {
-    const CliResult r = run_sim_to(args, "/dev/full");
+    const CliResult r = run_sim(args, RunOptions{"/dev/full", 0});
     expect_one_line_runtime_failure(r, "cannot write to stdout");
   }
 }
