@@ -6,4 +6,5 @@ target_link_libraries(ldm-bench PRIVATE ldm_firmware ldm_plant benchmark::benchm
 # The long randomized planner sweep (>= 10^6 plans on the exact plant): `ldm-sweep`, see sweep.cpp.
 add_executable(ldm-sweep sweep.cpp)
 target_include_directories(ldm-sweep PRIVATE ${PROJECT_SOURCE_DIR}/tests/firmware)
-target_link_libraries(ldm-sweep PRIVATE ldm_firmware ldm_plant ldm_analysis)
+find_package(CLI11 CONFIG REQUIRED)
+target_link_libraries(ldm-sweep PRIVATE ldm_firmware ldm_plant ldm_analysis CLI11::CLI11)

@@ -110,6 +110,49 @@ TEST(Fixed, DivRoundAndShiftRoundAreExactAtTheEdges) {
   EXPECT_EQ(fx::mul_q(opaque<std::int64_t>(3037000499), 3037000499, 32), 2147483647);  // 9.22e18 / 2^32
 }
 
+// udiv64 replaces libgcc's 64-bit division (700 bytes of flash on the Cortex-M3): quotient and
+// remainder exact for every dividend and divisor, on both of its paths (divisors below 2^16 by
+// 32-bit divisions of 16-bit digits, larger ones bit by bit), against the native division; with
+// the shift helpers and top_bits beside it.
+TEST(Fixed, Udiv64IsTheExactQuotientAndRemainderOnBothPaths) {
+  std::mt19937_64 g{21};
+  int checked = 0;
+  for (int i = 0; i < 200000; ++i) {
+    const std::uint64_t a = g() >> (g() % 64);
+    std::uint64_t d = g() >> (g() % 64);
+    if (i % 3 == 0) d &= 0xFFFF;  // the digit path, often
+    if (d == 0) continue;
+    std::uint64_t r = 0;
+    const std::uint64_t q = fx::udiv64(opaque(a), d, &r);
+    ASSERT_EQ(q, a / d) << a << " / " << d;
+    ASSERT_EQ(r, a % d) << a << " % " << d;
+    ++checked;
+  }
+  EXPECT_GT(checked, 190000);
+  for (const std::uint64_t d :
+       {std::uint64_t{1}, std::uint64_t{0xFFFF}, std::uint64_t{0x10000}, ~std::uint64_t{0}}) {
+    for (const std::uint64_t a : {std::uint64_t{0}, d - 1, d, ~std::uint64_t{0}}) {
+      std::uint64_t r = 0;
+      EXPECT_EQ(fx::udiv64(opaque(a), d, &r), a / d) << a << " / " << d;
+      EXPECT_EQ(r, a % d) << a << " % " << d;
+    }
+  }
+  std::uint64_t r = 7;
+  EXPECT_EQ(fx::udiv64(opaque<std::uint64_t>(12345), 0, &r), 0u);  // d == 0: 0, remainder a
+  EXPECT_EQ(r, 12345u);
+  static_assert(fx::udiv64(std::uint64_t{1} << 63, 3) == (std::uint64_t{1} << 63) / 3);
+  static_assert(fx::udiv64(~std::uint64_t{0}, 0x12345) == ~std::uint64_t{0} / 0x12345);
+  EXPECT_EQ(fx::shr64(opaque(~std::uint64_t{0}), 63), 1u);
+  EXPECT_EQ(fx::shr64(opaque(~std::uint64_t{0}), 64), 0u);
+  EXPECT_EQ(fx::shl64(opaque<std::uint64_t>(1), 63), std::uint64_t{1} << 63);
+  EXPECT_EQ(fx::shl64(opaque<std::uint64_t>(1), 64), 0u);
+  int s = -1;
+  EXPECT_EQ(fx::top_bits(opaque(~std::uint64_t{0}), 16, s), 0xFFFFu);
+  EXPECT_EQ(s, 48);
+  EXPECT_EQ(fx::top_bits(opaque<std::uint64_t>(12345), 16, s), 12345u);
+  EXPECT_EQ(s, 0);
+}
+
 // Issue item 3: Duty::magnitude(INT32_MIN) and -Duty were undefined and from_centi_pct(INT32_MAX)
 // wrapped; they saturate now, and from_centi_pct is exact up to the edge it states.
 TEST(Units, DutyArithmeticSaturatesInsteadOfWrapping) {

@@ -8,6 +8,7 @@
 #include <cmath>
 #include <cstdio>
 #include <memory>
+#include <numbers>
 #include <sstream>
 #include <vector>
 
@@ -240,7 +241,8 @@ TEST(Planner, RejectsWhatItCannotDoWithTheReason) {
   EXPECT_TRUE(plan_optimal(m, State{(1 << 30) - 1, 0}, PositionNm{1000}, Duty::full()).ok() ||
               plan_optimal(m, State{(1 << 30) - 1, 0}, PositionNm{1000}, Duty::full()).error() !=
                   PlanError::state_out_of_range);
-  // Undamped, spinning at ten times the reach: one reversal cannot stop it on the goal.
+  // Undamped, spinning at ten times the reach: neither one reversal nor three braking arcs before
+  // it stop it on the goal (each arc takes about two reaches off).
   const Model undamped = model_of(spec_for(50, 0.0));
   const auto spin = plan_optimal(undamped, State{0, static_cast<std::int32_t>(10 * kGain * 1e9 * 0.2)},
                                  PositionNm{0}, Duty::from_centi_pct(2000));
@@ -261,6 +263,61 @@ TEST(Planner, RejectsWhatItCannotDoWithTheReason) {
   EXPECT_LE(end_error_nm(m.spec(), hold.value(),
                          start_state(m.spec(), State{m.rest_nm(Duty::from_centi_pct(1500)), 0})),
             sweep::end_error_bound_nm(m.spec()));
+}
+
+// After an e-stop the bridge is off and an undamped or lightly damped coil coasts on with the energy
+// it had: about 0, with an amplitude of up to three reaches (a full stroke at the limit). Where no
+// one-reversal move reaches the target the plan brakes first (full drive against the motion until
+// the velocity turns, one arc or two), then makes the one-reversal move: every such start gets a
+// plan, which ends at rest on the goal within the stated bound with every duty within the limit,
+// and whose tick fields count from the start.
+TEST(Planner, CoastingStartsBrakeFirstWhenNeededAndLandOnTheGoal) {
+  int plans = 0, braked = 0, two_arcs = 0, failed = 0;
+  double worst = 0;  // end error / bound
+  for (const auto& [w, zeta, tick] : {std::tuple{5.0, 0.0, 100u},
+                                      {5.0, 0.01, 20u},
+                                      {41.27, 0.0, 100u},
+                                      {150.0, 0.03, 1000u},
+                                      {500.0, 0.0, 1000u}}) {
+    const ModelSpec s = spec_for(w, zeta, kGain, tick);
+    const Model m = model_of(s);
+    const Duty limit = Duty::from_q16(37'989);  // the default calibration's 57.97 %
+    const double reach = m.rest_nm(limit);
+    for (double amplitude : {0.5, 0.98, 1.3, 1.9, 2.5, 2.95}) {
+      for (int k = 0; k < 24; ++k) {
+        const double phase = 2 * std::numbers::pi * k / 24 + 0.1;
+        const State start{static_cast<std::int32_t>(std::lround(amplitude * reach * std::cos(phase))),
+                          static_cast<std::int32_t>(std::lround(amplitude * reach * std::sin(phase)))};
+        for (double to : {-0.98, -0.6, 0.0, 0.6, 0.98}) {
+          const sweep::Case c{s, limit, start, PositionNm{static_cast<std::int32_t>(std::lround(to * reach))},
+                              sweep::Kind::coast};
+          const sweep::Outcome o = sweep::run(c);
+          ++plans;
+          braked += o.braking_arcs > 0 ? 1 : 0;
+          two_arcs += o.braking_arcs > 1 ? 1 : 0;
+          if (!o.planned || o.failed()) {
+            ++failed;
+            if (failed <= 10)
+              ADD_FAILURE() << (o.planned ? "end error " + std::to_string(o.end_error_nm) + " nm"
+                                          : std::string{"refused: "} + to_string(o.error))
+                            << ": " << sweep::describe(c);
+            continue;
+          }
+          worst = std::fmax(worst, o.end_error_nm / o.bound_nm);
+          // The tick fields count from the start: the hold starts after the whole transient.
+          const auto plan = plan_optimal(m, start, c.target, limit);
+          EXPECT_EQ(plan.value().end_tick, plan.value().profile.transient_ticks()) << sweep::describe(c);
+          EXPECT_LT(plan.value().switch_tick, plan.value().end_tick) << sweep::describe(c);
+        }
+      }
+    }
+  }
+  EXPECT_EQ(failed, 0);
+  EXPECT_GT(braked, plans / 10);  // the grid must reach the fallback, or it tests nothing
+  EXPECT_GT(two_arcs, 0);
+  std::printf("figure planner_coasting_failures %d plans (limit 0)\n", failed);
+  std::printf("figure planner_coasting_worst_end_error_of_bound %.1f percent (limit 100)\n", 100 * worst);
+  std::printf("  (%d plans, %d braked first, %d of them with two arcs)\n", plans, braked, two_arcs);
 }
 
 // The goal is the Q16 hold's rest: within gain / 2^17 of the target (plus goal_nm's own rounding).

@@ -105,12 +105,15 @@ TEST(PlannerFirstSign, AgreesWithTheContinuousOptimumAwayFromTheKnifeEdge) {
   EXPECT_EQ(first_sign(setup(edge).m, setup(edge).f), r.sign);
 }
 
+// From rest and between two holdable rests (the coasting starts the generator mixes in, one in
+// five, may lie beyond the one-reversal region or at its edge, where the fallback takes over).
 TEST(PlannerSwitchSearch, PlacesTheReversalAndTheEndNextToTheContinuousOnes) {
   sweep::Generator gen{9};
   int checked = 0;
   double worst_end = 0;
-  for (int i = 0; i < 3000; ++i) {
+  for (int i = 0; i < 3750; ++i) {
     const sweep::Case c = gen.next();
+    if (c.kind == sweep::Kind::coast) continue;
     const Reference r = reference(c);
     if (!r.ok || r.total > 60000) continue;
     const Planning s = setup(c);
@@ -211,11 +214,13 @@ TEST(PlannerTrimSolve, PickOnLineChoosesTheRoundingNoWorseThanTheMiddle) {
 // The end search's end is the first end on the grid at which one of the three cells admits an
 // exact trim, or one later (the estimate rounded past it), plus up to kExtraEnds when the first
 // one's rounding residual is poor; never before the first end with any trim (near misses too).
+// From rest and between two holdable rests (see PlannerSwitchSearch).
 TEST(PlannerEndSearch, EndsNextToTheFirstFeasibleOne) {
   sweep::Generator gen{12};
   int checked = 0;
-  for (int i = 0; i < 1500; ++i) {
+  for (int i = 0; i < 1875; ++i) {
     const sweep::Case c = gen.next();
+    if (c.kind == sweep::Kind::coast) continue;
     SCOPED_TRACE(sweep::describe(c));
     const Planning s = setup(c);
     const Arcs a = arcs_for(s.f, first_sign(s.m, s.f));
@@ -246,10 +251,11 @@ TEST(PlannerEndSearch, EndsNextToTheFirstFeasibleOne) {
 }
 
 // plan_optimal is the stages composed: each seen once per first sign tried, and the same plan as
-// the stages called by hand.
+// the stages called by hand. (Braking first, with one more search per arc, only from coasting
+// starts; see PlannerBraking.)
 TEST(PlannerStages, PlanOptimalComposesTheStages) {
   struct Counting {
-    int calls[6]{};
+    int calls[7]{};
     void enter(PlanStage st) { ++calls[static_cast<int>(st)]; }
     void leave(PlanStage) {}
   };
@@ -262,6 +268,10 @@ TEST(PlannerStages, PlanOptimalComposesTheStages) {
     const auto plan = plan_optimal(s.m, c.start, c.target, c.limit, probe);
     if (!plan.ok()) continue;
     if (plan.value().profile.size() == 1) continue;  // already on the goal: nothing to plan
+    if (probe.calls[static_cast<int>(PlanStage::braking)] > 0) {
+      EXPECT_EQ(c.kind, sweep::Kind::coast);
+      continue;
+    }
     EXPECT_EQ(probe.calls[static_cast<int>(PlanStage::frame)], 1);
     EXPECT_EQ(probe.calls[static_cast<int>(PlanStage::first_sign)], 1);
     EXPECT_GE(probe.calls[static_cast<int>(PlanStage::switch_search)], 1);
@@ -286,12 +296,56 @@ TEST(PlannerStages, PlanOptimalComposesTheStages) {
   }
 }
 
+// The fallback's braking arc (brake_arc): full drive against the motion for as long as the exact
+// plant's velocity keeps its sign (the model may round the turn a tick later), ending in the state
+// the exact plant reaches (within the model's arithmetic).
+TEST(PlannerBraking, DrivesAgainstTheMotionUntilTheVelocityTurns) {
+  sweep::Generator gen{14};
+  int checked = 0;
+  double worst_error = 0;  // |model - exact| at the end of the arc, frame units
+  for (int i = 0; checked < 600 && i < 20000; ++i) {
+    const sweep::Case c = gen.next();
+    if (c.kind != sweep::Kind::coast || c.start.y_nm == 0) continue;
+    SCOPED_TRACE(sweep::describe(c));
+    const Planning s = setup(c);
+    const BrakeArc b = brake_arc(s.m, s.f, s.f.e0);
+    ASSERT_TRUE(b.ok);  // lightly damped: the velocity turns within half a period
+    ++checked;
+    const int motion = c.start.y_nm > 0 ? 1 : -1;
+    EXPECT_EQ(b.drive, -motion);
+    const double w = c.spec.omega_urad_s * 1e-6, tick = c.spec.tick_us * 1e-6;
+    auto plant = host::make_ideal_plant(
+        host::plant_from_dynamics(w, c.spec.zeta_ppm * 1e-6, c.spec.gain_nm_per_duty * 1e-9));
+    plant->reset({c.start.x_nm * 1e-9, c.start.y_nm * 1e-9 * w, 0});
+    const double duty = b.drive * c.limit.q16() / 65536.0;
+    std::uint32_t turned = 0;  // the first tick after which the exact velocity has turned
+    for (std::uint32_t k = 1; k <= b.ticks; ++k) {
+      plant->advance(tick, duty);
+      if (turned == 0 && plant->state().v_mps * motion <= 0) turned = k;
+    }
+    EXPECT_TRUE(turned == b.ticks || turned + 1 == b.ticks)
+        << "turned after " << turned << ", arc " << b.ticks;
+    const double goal_nm = c.spec.gain_nm_per_duty * static_cast<double>(s.f.hold_q16) / 65536.0;
+    const double ex = std::ldexp(plant->state().x_m * 1e9 - goal_nm, s.f.shift);
+    const double ey = std::ldexp(plant->state().v_mps / w * 1e9, s.f.shift);
+    const double err = std::hypot(b.end.x_nm - ex, b.end.y_nm - ey);
+    EXPECT_LE(err, 64.0);
+    worst_error = std::fmax(worst_error, err);
+  }
+  EXPECT_GE(checked, 600);
+  std::printf("figure planner_braking_arc_worst_state_error %.1f frame_units (limit 64)\n", worst_error);
+}
+
 TEST(PlannerStages, NumericHelpersAreWithinTheirStatedError) {
-  for (std::uint64_t num : {0ull, 1ull, 12345ull, 65535ull, 1ull << 40, (1ull << 50) + 12345}) {
-    for (std::uint64_t den : {1ull, 7ull, 65536ull, 1ull << 41, (1ull << 60) + 1}) {
-      if (num > den * 30000) continue;
+  // 16 bits of the larger argument are kept: 2^-14 relative, plus what the smaller one loses to the
+  // same scaling (2^16 * 2^drop / den), plus the truncation.
+  for (std::uint32_t num : {0u, 1u, 12345u, 65535u, 1u << 24, (1u << 31) + 12345, 0xFFFF'FFFFu}) {
+    for (std::uint32_t den : {1u, 7u, 65536u, 1u << 25, (1u << 31) + 1, 0xFFFF'FFFFu}) {
+      if (num > std::uint64_t{den} * 30000) continue;
       const double exact = std::ldexp(static_cast<double>(num) / static_cast<double>(den), 16);
-      EXPECT_NEAR(ratio_q16(num, den), exact, exact * std::ldexp(1.0, -14) + 1) << num << " / " << den;
+      const int bits = static_cast<int>(fx::bit_length(num > den ? num : den));
+      const double lost = bits > 16 ? std::ldexp(1.0, 16 + bits - 16) / den : 0;
+      EXPECT_NEAR(ratio_q16(num, den), exact, exact * std::ldexp(1.0, -14) + lost + 1) << num << " / " << den;
     }
   }
   for (std::int64_t num : {std::int64_t{1} << 50, -(std::int64_t{1} << 45) - 77, std::int64_t{123456789}}) {

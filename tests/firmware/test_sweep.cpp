@@ -27,18 +27,26 @@ void expect_clean(std::uint64_t seed) {
   EXPECT_EQ(s.refused_invalid, 0);
   EXPECT_EQ(s.over_bound, 0);
   EXPECT_EQ(s.over_limit, 0);
-  // The sweep must exercise both kinds of start, or it proves nothing about retargets.
+  // From rest and from between two holdable rests the move is the time-optimal one, never braked.
+  EXPECT_EQ(s.braked_other, 0);
+  // The sweep must exercise every kind of start, or it proves nothing about retargets, and the
+  // fallback too.
   EXPECT_GT(s.rest, kPlansPerSeed / 4);
   EXPECT_GT(s.retarget, kPlansPerSeed / 4);
+  EXPECT_GT(s.coast, kPlansPerSeed / 10);
+  EXPECT_GT(s.braked_coast, kPlansPerSeed / 1000);
   std::printf("figure sweep_seed%llu_refusals_of_valid_moves %ld plans (limit 0)\n",
               static_cast<unsigned long long>(seed), s.refused_invalid);
   std::printf("figure sweep_seed%llu_worst_end_error_of_bound %.1f percent (limit 100)\n",
               static_cast<unsigned long long>(seed), 100.0 * s.worst_error_ratio);
   std::printf("figure sweep_seed%llu_duties_over_limit %ld plans (limit 0)\n",
               static_cast<unsigned long long>(seed), s.over_limit);
+  std::printf("figure sweep_seed%llu_braked_starts_at_rest_or_between_rests %ld plans (limit 0)\n",
+              static_cast<unsigned long long>(seed), s.braked_other);
   std::printf(
-      "  %ld plans (%ld from rest, %ld retargets), %ld refusals confirmed by the continuous optimum\n",
-      s.plans, s.rest, s.retarget, s.refused_valid);
+      "  %ld plans (%ld from rest, %ld retargets, %ld coasting), %ld refusals confirmed by the continuous "
+      "optimum; %ld coasting starts braked first (at most %d arcs)\n",
+      s.plans, s.rest, s.retarget, s.coast, s.refused_valid, s.braked_coast, s.most_braking_arcs);
 }
 
 TEST(Sweep, RandomPlansFromSeed1LandOnTheGoalWithinTheBound) { expect_clean(1); }

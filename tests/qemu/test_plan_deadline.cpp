@@ -68,19 +68,10 @@ constexpr std::array<TimedCommand, 11> kSlowSequence{{
     {13000, move_to(0)},
     {13100, move_to(-kNearLimitNm)},
 }};
-// The undamped plant without the e-stop: after one it coasts on in a full-stroke oscillation
-// from which no single-reversal move reaches a target (the planner refuses, rightly: a plan
-// failure, not a deadline); retargets from moving states it plans.
-constexpr std::array<TimedCommand, 8> kUndampedSequence{{
-    {10, move_to(kNearLimitNm)},
-    {1500, move_to(-kNearLimitNm)},
-    {3000, move_to(20'000'000)},
-    {3080, move_to(-30'000'000)},
-    {6000, move_to(kNearLimitNm)},
-    {9000, move_to(-kNearLimitNm)},
-    {13000, move_to(0)},
-    {13100, move_to(-kNearLimitNm)},
-}};
+// The undamped plant, the same sequence: after the e-stop it coasts on in an oscillation of up
+// to about one and a half reaches, from which no one-reversal move may reach the target; the
+// planner then brakes first (planner.hpp), within the same deadline.
+constexpr auto kUndampedSequence = kSlowSequence;
 constexpr std::uint32_t kSlowRunTicks = 17'000;
 
 // The budget sweep's costliest family, timed from the plans themselves: from rest at 60 % of the

@@ -1,10 +1,13 @@
 // QEMU image (netduino2, Cortex-M3): instruction budgets of the time-optimal generator, whole and
-// per stage (frame, first sign, switch search, end search, one trim solve, profile), and of the
-// model's one-tick step, counted by TIM2 under -icount shift=0. The sweep covers w 5..500 rad/s,
-// zeta 0..1.5, gains 1 um..2^29 nm, ticks 20..1000 us and limits 1..100 %, with moves from rest
-// and retargets from moving states: a grid over the edges plus seeded random plans. Prints one
-// `figure NAME VALUE UNIT (limit LIMIT)` line per checked figure; fails over any limit, on any
-// refused plan and when the probed run disagrees with the plain one.
+// per stage (frame, first sign, switch search, end search, one trim solve, profile, one braking
+// arc), and of the model's one-tick step, counted by TIM2 under -icount shift=0. The sweep covers
+// w 5..500 rad/s, zeta 0..1.5, gains 1 um..2^29 nm, ticks 20..1000 us and limits 1..100 %, with
+// moves from rest and retargets from moving states: a grid over the edges plus seeded random
+// plans; and moves from coasting states on undamped and lightly damped plants (a full stroke cut,
+// then the bridge off for a while), where the plan brakes first when no one-reversal move exists.
+// Prints one `figure NAME VALUE UNIT (limit LIMIT)` line per checked figure; fails over any limit,
+// on any refused plan, when the probed run disagrees with the plain one and when no coasting start
+// needed braking.
 #include <cstdint>
 
 #include "board.hpp"
@@ -19,13 +22,24 @@ namespace sh = hal::cortexm::semihosting;
 using Counter = board::CycleCounter;
 using planner::PlanStage;
 
+// Plans from rest and between two holdable rests (the grid and the random sweep).
 constexpr std::uint32_t kPlanBudget = 20'000;
+// Plans from coasting starts on the grid, braked first or not.
+constexpr std::uint32_t kCoastingBudget = 25'000;
+// Plans from coasting starts on the grid that brake first: the application's planning deadline
+// (500 us) at 62.5 million instructions per second (test_plan_deadline.cpp).
+constexpr std::uint32_t kBrakedBudget = 31'250;
+// The costliest plans ldm-sweep finds (from rest, between rests and coasting, braked or not): the
+// end search itself is that costly there (wide end brackets when the reversal lies in the turn's
+// tick), fallback or not; beyond the deadline.
+constexpr std::uint32_t kHardBudget = 55'000;
 constexpr int kRandomPlants = 3000;
-constexpr int kStages = 6;
-constexpr const char* kStageNames[kStages] = {"frame",      "first_sign", "switch_search",
-                                              "end_search", "trim_solve", "profile"};
-// Per call of the stage (switch and end search: per first sign tried; trim solve: one cell).
-constexpr std::uint32_t kStageBudget[kStages] = {500, 1'200, 14'000, 14'000, 3'500, 700};
+constexpr int kStages = 7;
+constexpr const char* kStageNames[kStages] = {"frame",      "first_sign", "switch_search", "end_search",
+                                              "trim_solve", "profile",    "braking"};
+// Per call of the stage (switch and end search: per first sign tried; trim solve: one cell;
+// braking: one arc).
+constexpr std::uint32_t kStageBudget[kStages] = {500, 1'200, 14'000, 14'000, 3'500, 700, 2'000};
 constexpr std::uint32_t kTrimsBudget = 24;      // trim solves in one plan
 constexpr std::uint32_t kStepBudget = 24;       // Model::step, the estimator's per-tick product
 constexpr std::uint32_t kModelBudget = 80'000;  // make_model, once per calibration
@@ -65,6 +79,7 @@ struct StageProbe {
   Worst worst_case[kStages]{};
   Worst current{};
   std::uint32_t trims = 0;
+  std::uint32_t brakes = 0;
   std::uint32_t overhead = 0;  // an empty enter/leave pair
   void enter(PlanStage s) {
     asm volatile("" ::: "memory");
@@ -84,6 +99,7 @@ struct StageProbe {
       worst_case[i].n = n;
     }
     if (s == PlanStage::trim_solve) ++trims;
+    if (s == PlanStage::braking) ++brakes;
   }
 };
 
@@ -111,8 +127,15 @@ struct Sweep {
   std::uint32_t refusals = 0;  // no_trim_solution for a move the sweep builds as valid
   std::uint32_t mismatches = 0;
   std::uint32_t trims_worst = 0;
-  Worst worst;
-  StageProbe probe;
+  std::uint32_t braked = 0;  // plans that braked first
+  std::uint32_t brakes_worst = 0;
+  // The plans being made: 0 the grid and random sweep from rest and between rests, 1 coasting
+  // starts, 2 the costliest cases ldm-sweep finds.
+  int kind = 0;
+  Worst worst[3];
+  Worst worst_braked;
+  StageProbe probe;        // kind 0: the stage budgets
+  StageProbe other_probe;  // kinds 1 and 2
 };
 
 // The state after `ticks` ticks of `p` from `s`, played stage by stage on the model.
@@ -132,10 +155,13 @@ void plan_one(Sweep& sw, const Model& m, State start, PositionNm target, Duty li
       Expected<OptimalPlan, PlanError>::failure(PlanError::duty_limit_invalid);
   const std::uint32_t n = count([&] { plain = plan_optimal(m, start, target, limit); });
   ++sw.plans;
-  sw.probe.trims = 0;
-  sw.probe.current = Worst{0, m.spec(), limit.q16(), start.x_nm, start.y_nm, target.nm()};
-  const auto probed = plan_optimal(m, start, target, limit, sw.probe);
-  if (sw.probe.trims > sw.trims_worst) sw.trims_worst = sw.probe.trims;
+  StageProbe& probe = sw.kind == 0 ? sw.probe : sw.other_probe;
+  probe.trims = 0;
+  probe.brakes = 0;
+  probe.current = Worst{0, m.spec(), limit.q16(), start.x_nm, start.y_nm, target.nm()};
+  const auto probed = plan_optimal(m, start, target, limit, probe);
+  if (sw.kind == 0 && probe.trims > sw.trims_worst) sw.trims_worst = probe.trims;
+  if (probe.brakes > sw.brakes_worst) sw.brakes_worst = probe.brakes;
   if (plain.ok() != probed.ok() || (plain.ok() && !(plain.value().profile == probed.value().profile))) {
     ++sw.mismatches;
   }
@@ -165,7 +191,13 @@ void plan_one(Sweep& sw, const Model& m, State start, PositionNm target, Duty li
     }
     return;
   }
-  if (n > sw.worst.n) sw.worst = Worst{n, m.spec(), limit.q16(), start.x_nm, start.y_nm, target.nm()};
+  if (n > sw.worst[sw.kind].n)
+    sw.worst[sw.kind] = Worst{n, m.spec(), limit.q16(), start.x_nm, start.y_nm, target.nm()};
+  if (probe.brakes > 0) {
+    ++sw.braked;
+    if (sw.kind == 1 && n > sw.worst_braked.n)
+      sw.worst_braked = Worst{n, m.spec(), limit.q16(), start.x_nm, start.y_nm, target.nm()};
+  }
 }
 
 // A move from rest at `from` to `to` (permille of the reach), and a retarget back to `from`
@@ -179,6 +211,33 @@ void plan_pair(Sweep& sw, const Model& m, Duty limit, std::int32_t from_pm, std:
   if (!first.ok() || first.value().end_tick < 3) return;
   const State moving = play(m, rest, first.value().profile, first.value().end_tick / 3);
   plan_one(sw, m, moving, PositionNm{at(from_pm)}, limit);
+}
+
+// Coasting: a full stroke from `from` to -`from` (permille of the reach) cut at `cut` eighths of
+// its transient, then the bridge off (duty 0, rest 0) for `coast` eighths of a period, and a move
+// to each target from there.
+void plan_coasting(Sweep& sw, const Model& m, Duty limit, std::int32_t from_pm) {
+  const std::int64_t reach = m.rest_nm(limit);
+  const auto at = [reach](std::int32_t pm) { return static_cast<std::int32_t>(reach * pm / 1000); };
+  const State rest{at(from_pm), 0};
+  const auto stroke = plan_optimal(m, rest, PositionNm{at(-from_pm)}, limit);
+  if (!stroke.ok()) return;
+  const std::uint64_t period =
+      6'283'185'307'180ull / (std::uint64_t{m.spec().omega_urad_s} * m.spec().tick_us);
+  for (std::uint32_t cut = 2; cut <= 6; cut += 2) {
+    const State moving = play(m, rest, stroke.value().profile, stroke.value().end_tick * cut / 8);
+    for (std::uint64_t coast = 0; coast < 8; coast += 3) {
+      State s = moving;
+      for (std::uint64_t left = period * coast / 8; left > 0;) {
+        const std::uint32_t n =
+            left > Model::kMaxArcTicks ? Model::kMaxArcTicks : static_cast<std::uint32_t>(left);
+        s = m.advance(s, 0, n);
+        left -= n;
+      }
+      for (const std::int32_t to : {from_pm, std::int32_t{0}, -from_pm / 2})
+        plan_one(sw, m, s, PositionNm{at(to)}, limit);
+    }
+  }
 }
 
 void sweep_plant(Sweep& sw, const ModelSpec& spec, const std::int32_t (*moves)[2], int n_moves,
@@ -226,6 +285,7 @@ int main() {
       p.leave(PlanStage::frame);
     });
     sw.probe.overhead = empty;
+    sw.other_probe.overhead = empty;
   }
 
   // The grid: the edges of every range.
@@ -270,6 +330,44 @@ int main() {
     sweep_plant(sw, ModelSpec{w, z, g, t}, mv, 1, lim, 1);
   }
 
+  // Coasting starts on the undamped and lightly damped plants of the grid.
+  sw.kind = 1;
+  for (std::uint32_t w : omegas)
+    for (std::uint32_t z : {0u, 50'000u})
+      for (std::int32_t g : gains)
+        for (std::uint32_t t : ticks) {
+          if (std::uint64_t{w} * t > 500'000'000'000u) continue;
+          const auto made = make_model(ModelSpec{w, z, g, t});
+          if (!made.ok()) continue;
+          for (std::int32_t lim : limits)
+            for (std::int32_t from : {980, -980}) plan_coasting(sw, made.value(), Duty::from_q16(lim), from);
+        }
+  // The costliest plans ldm-sweep finds (most trim solves, seeds 1 and 2, 10^6 plans each): from
+  // rest, retargets, and coasting starts near the edge of the one-reversal region.
+  sw.kind = 2;
+  {
+    struct Hard {
+      ModelSpec spec;
+      std::int32_t limit, x, y, to;
+    };
+    const Hard hard[] = {
+        {{8'907'338, 551'606, 486'598, 54}, 6354, 20'764, 0, 20'761},
+        {{80'949'025, 135'836, 4'796'287, 527}, 18'614, -996'269, -1'411'631, -1'350'579},
+        {{422'538'496, 13'691, 210'406, 1000}, 11'474, -29'309, -31'269, -28'097},
+        {{20'168'508, 1'109'304, 17'773'590, 20}, 38'970, 3'247'506, 0, 3'247'499},
+        {{96'279'999, 0, 1'060'729, 624}, 3507, 36'787, 64'355, 56'697},
+        {{469'747'607, 0, 151'192, 830}, 1148, 1766, 3010, 2534},
+        {{324'690'329, 0, 16'240'956, 702}, 8599, -1'980'061, -1'293'518, -2'120'052},
+        {{254'575'058, 0, 613'078, 945}, 17'458, -166'813, -19'696, -162'584},
+        {{500'000'000, 0, 25'440, 950}, 48'108, -17'016, -7918, -18'543},
+        {{6'014'655, 0, 500'575'584, 53}, 44'314, -287'244'175, -263'739'184, -333'654'247},
+    };
+    for (const Hard& h : hard) {
+      const auto made = make_model(h.spec);
+      if (made.ok()) plan_one(sw, made.value(), State{h.x, h.y}, PositionNm{h.to}, Duty::from_q16(h.limit));
+    }
+  }
+
   // Model::step as the estimator uses it (k = 0), and make_model.
   std::uint32_t step_worst = 0;
   {
@@ -291,21 +389,38 @@ int main() {
   sh::write(": ");
   sh::write_dec(sw.plans);
   sh::write(" plans\n");
-  figure("planner_worst_instructions", sw.worst.n, "instructions", kPlanBudget);
+  figure("planner_worst_instructions", sw.worst[0].n, "instructions", kPlanBudget);
+  figure("planner_coasting_worst_instructions", sw.worst[1].n, "instructions", kCoastingBudget);
+  figure("planner_hardest_sweep_cases_worst_instructions", sw.worst[2].n, "instructions", kHardBudget);
   for (int i = 0; i < kStages; ++i) {
     char name[64] = "planner_stage_";
     int k = 14;
     for (const char* c = kStageNames[i]; *c != '\0'; ++c) name[k++] = *c;
     for (const char* c = "_worst_instructions"; *c != '\0'; ++c) name[k++] = *c;
     name[k] = '\0';
-    figure(name, sw.probe.worst[i], "instructions", kStageBudget[i]);
+    const StageProbe& p = i == static_cast<int>(PlanStage::braking) ? sw.other_probe : sw.probe;
+    figure(name, p.worst[i], "instructions", kStageBudget[i]);
   }
   figure("planner_trim_solves_per_plan_worst", sw.trims_worst, "solves", kTrimsBudget);
+  figure("planner_braked_worst_instructions", sw.worst_braked.n, "instructions", kBrakedBudget);
+  figure("planner_braking_arcs_per_plan_worst", sw.brakes_worst, "arcs", planner::kMaxBrakingArcs);
+  sh::write("  ");
+  sh::write_dec(sw.braked);
+  sh::write(" plans braked first\n");
+  if (sw.braked == 0) {
+    sh::write("  FAIL no coasting start needed braking: the fallback went unmeasured\n");
+    g_ok = false;
+  }
   figure("planner_refusals", sw.refusals, "plans", 0);
   figure("planner_probe_mismatches", sw.mismatches, "plans", 0);
   figure("model_step_instructions", step_worst, "instructions", kStepBudget);
   figure("model_build_worst_instructions", model_worst, "instructions", kModelBudget);
-  print_case("worst plan", sw.worst);
-  for (int i = 0; i < kStages; ++i) print_case(kStageNames[i], sw.probe.worst_case[i]);
+  print_case("worst plan", sw.worst[0]);
+  print_case("worst coasting plan", sw.worst[1]);
+  print_case("worst of the hardest sweep cases", sw.worst[2]);
+  print_case("worst braked plan", sw.worst_braked);
+  for (int i = 0; i < kStages; ++i)
+    print_case(kStageNames[i],
+               (i == static_cast<int>(PlanStage::braking) ? sw.other_probe : sw.probe).worst_case[i]);
   sh::exit(g_ok ? 0 : 1);
 }

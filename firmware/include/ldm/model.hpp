@@ -126,6 +126,11 @@ class Model {
   // gamma = (I - Phi) (gain, 0). (The planner forms its own, finer, from power(0).)
   constexpr std::int64_t gamma_x_q12() const { return gamma_x_q12_; }
   constexpr std::int64_t gamma_y_q12() const { return gamma_y_q12_; }
+  // The planner's gamma (planner_stages.hpp, Gamma): (I - Phi)(gain, 0) exactly, in nm * 2^-30
+  // per full duty, scaled to about 2^28 for int32 steps: trim_response() * 2^(exp - 30) nm per
+  // full duty, exp = trim_response_exp(). Built with the model, so a plan need not.
+  constexpr State trim_response() const { return trim_response_; }
+  constexpr int trim_response_exp() const { return trim_response_exp_; }
 
   friend constexpr Expected<Model, ModelError> make_model(const ModelSpec& spec);
 
@@ -141,6 +146,8 @@ class Model {
   std::array<Mat2, kPowers> powers_{};
   std::int64_t gamma_x_q12_ = 0;
   std::int64_t gamma_y_q12_ = 0;
+  State trim_response_{};
+  int trim_response_exp_ = 0;
 };
 
 namespace detail {
@@ -170,13 +177,11 @@ constexpr std::int64_t mul_q60(std::int64_t a, std::int64_t b) {
 // a * 2^shift / d rounded to nearest, for a < 2^40, 0 < d < 2^32 and a result below 2^63:
 // long division in 16-bit steps, so nothing overflows.
 constexpr std::uint64_t shl_div_round(std::uint64_t a, unsigned shift, std::uint64_t d) {
-  std::uint64_t q = a / d;
-  std::uint64_t r = a % d;
+  std::uint64_t r = 0;
+  std::uint64_t q = fx::udiv64(a, d, &r);
   while (shift > 0) {
     const unsigned s = shift < 16 ? shift : 16;
-    r <<= s;  // < 2^48
-    q = (q << s) | (r / d);
-    r %= d;
+    q = (q << s) | fx::udiv64(r << s, d, &r);  // r << s < 2^48
     shift -= s;
   }
   return 2 * r >= d ? q + 1 : q;
@@ -248,13 +253,25 @@ constexpr Expected<Model, ModelError> make_model(const ModelSpec& spec) {
   // gamma = (I - Phi)(gain, 0): (1 - a11) gain, -a21 gain, kept with 12 fractional bits of nm.
   const Mat2& phi = m.powers_[0];
   constexpr std::int64_t one_q30 = std::int64_t{1} << Model::kFrac;
-  m.gamma_x_q12_ = fx::shift_round((one_q30 - phi.a11) * spec.gain_nm_per_duty, Model::kFrac - 12);
-  m.gamma_y_q12_ = fx::shift_round(-std::int64_t{phi.a21} * spec.gain_nm_per_duty, Model::kFrac - 12);
+  const std::int64_t gx = (one_q30 - phi.a11) * spec.gain_nm_per_duty;  // < 2^61
+  const std::int64_t gy = -std::int64_t{phi.a21} * spec.gain_nm_per_duty;
+  m.gamma_x_q12_ = fx::shift_round(gx, Model::kFrac - 12);
+  m.gamma_y_q12_ = fx::shift_round(gy, Model::kFrac - 12);
+  // The planner's: the larger of |gx|, |gy| scaled to 28 bits (rounded when scaled down).
+  const std::uint64_t big = fx::magnitude(gx) > fx::magnitude(gy) ? fx::magnitude(gx) : fx::magnitude(gy);
+  const int exp = static_cast<int>(fx::bit_length(big)) - 28;
+  const auto scale = [exp](std::int64_t v) {
+    return static_cast<std::int32_t>(exp > 0 ? fx::shift_round(v, static_cast<unsigned>(exp))
+                                             : v * (std::int64_t{1} << -exp));
+  };
+  m.trim_response_ = State{scale(gx), scale(gy)};
+  m.trim_response_exp_ = exp;
   return m;
 }
 
 // Converts physical milli-unit parameters: w = sqrt(k/m), zeta = c / (2 m w),
-// gain = Kf V / (R k). All intermediates stay within 64 bits over the documented ranges.
+// gain = Kf V / (R k). All intermediates stay within 64 bits over the documented ranges; the
+// divisions are fx::udiv64 (no 64-bit division from the library).
 constexpr Expected<ModelSpec, ModelError> model_spec_from_physical(const PhysicalSpec& p) {
   using R = Expected<ModelSpec, ModelError>;
   const bool in_range = p.mass_mg >= 1 && p.mass_mg <= 100'000'000u && p.damping_mns_per_m <= 1'000'000u &&
@@ -264,19 +281,20 @@ constexpr Expected<ModelSpec, ModelError> model_spec_from_physical(const Physica
                         p.supply_mv <= 100'000u;
   if (!in_range) return R::failure(ModelError::physical_out_of_range);
   // w^2 [rad^2/s^2] = 1e3 k / m, so w [urad/s] = sqrt(1e15 k / m); split to stay within 64 bits.
-  const std::uint64_t w2_q = std::uint64_t{p.stiffness_mn_per_m} * 1'000'000'000u / p.mass_mg;  // 1e6 w^2
+  const std::uint64_t w2_q =
+      fx::udiv64(std::uint64_t{p.stiffness_mn_per_m} * 1'000'000'000u, p.mass_mg);  // 1e6 w^2
   if (w2_q > (std::uint64_t{1} << 62) / 1'000'000u) return R::failure(ModelError::omega_out_of_range);
   const std::uint64_t w_urad = fx::isqrt(w2_q * 1'000'000u);  // sqrt(1e12 w^2) = 1e6 w
   if (w_urad < 5'000'000u || w_urad > 500'000'000u) return R::failure(ModelError::omega_out_of_range);
   // c/m [1/s] = 1e3 c / m; zeta = (c/m) / (2 w); zeta_ppm = 1e6 (c/m) * 1e6 / (2 w_urad).
   const std::uint64_t c_over_m_u =
-      std::uint64_t{p.damping_mns_per_m} * 1'000'000'000u / p.mass_mg;  // 1e6 c/m
+      fx::udiv64(std::uint64_t{p.damping_mns_per_m} * 1'000'000'000u, p.mass_mg);  // 1e6 c/m
   if (c_over_m_u > (std::uint64_t{1} << 43)) return R::failure(ModelError::zeta_out_of_range);
-  const std::uint64_t zeta_ppm = (c_over_m_u * 1'000'000u + w_urad) / (2 * w_urad);
+  const std::uint64_t zeta_ppm = fx::udiv64(c_over_m_u * 1'000'000u + w_urad, 2 * w_urad);
   if (zeta_ppm > 1'500'000u) return R::failure(ModelError::zeta_out_of_range);
   const std::uint64_t num = std::uint64_t{p.force_constant_mn_per_a} * p.supply_mv;  // <= 1e10
   const std::uint64_t den = std::uint64_t{p.resistance_mohm} * p.stiffness_mn_per_m;
-  const std::uint64_t gain_nm = (num * 1'000'000'000u + den / 2) / den;
+  const std::uint64_t gain_nm = fx::udiv64(num * 1'000'000'000u + den / 2, den);
   if (gain_nm < 1000 || gain_nm > (1u << 29)) return R::failure(ModelError::gain_out_of_range);
   return ModelSpec{static_cast<std::uint32_t>(w_urad), static_cast<std::uint32_t>(zeta_ppm),
                    static_cast<std::int32_t>(gain_nm), p.tick_us};

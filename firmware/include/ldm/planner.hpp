@@ -1,12 +1,16 @@
 // The time-optimal profile generator: full drive toward the target, full drive against, hold;
 // switch instants solved on the tick grid, plus the trim ticks that land the move at rest on
-// the goal. Integer-only, bounded work, no heap. The stages and the derivation are in
-// planner_stages.hpp; this is the public entry.
+// the goal. Where no such one-reversal move exists (a start with more energy than one reversal
+// can remove, such as a coil coasting after an e-stop), braking arcs come first. Integer-only,
+// bounded work, no heap. The stages and the derivation are in planner_stages.hpp; this is the
+// public entry.
 //
 // What a plan guarantees (theta = w * tick, at most 0.5 over the documented range)
 // ----------------------
 // Inputs: limit in (0, 65536] (Q16); |start.x|, |start.y|, |target| < 2^30 nm; a holdable target,
-// |h| < limit for the hold duty h = round(target * 2^16 / gain) (ties away from zero).
+// |h| < limit for the hold duty h = round(target * 2^16 / gain) (ties away from zero). Below,
+// reach = gain * limit / 2^16 (the rest of full drive) and A = |(x, v / w)| of the start,
+// measured from 0 (the rest with the bridge off, about which a coasting coil swings).
 // - The goal is the rest position of the hold, gain * h / 2^16: within gain / 2^17 of the target
 //   (half a Q16 step of duty). plan.goal_nm is the goal rounded to the nearest nm.
 // - Every stage's duty is within the limit.
@@ -18,21 +22,47 @@
 //   moves the end by up to |gamma| / 2^17 (|gamma| ~ theta * gain, see planner_stages.hpp); the
 //   rounding is chosen along the line of exact trims, and the model's own arithmetic adds about
 //   gain / 2^22 at most. This holds for starts with |x - goal| + |y| <= 16 * gain * limit,
-//   which covers every start at rest in the holdable range and every state on the way between
-//   two of them; from farther the planning frame coarsens in proportion. Measured worst: 63 % of
-//   the bound over 4 x 10^6 random plans (ldm-sweep).
+//   which covers every start at rest in the holdable range, every state on the way between
+//   two of them and every start with A < 3 reach; from farther the planning frame coarsens in
+//   proportion. Measured worst: 63 % of the bound over 2 x 10^6 random plans (ldm-sweep, seeds
+//   1 and 2; 56 % over the 6,660 of them that braked first).
+// - The move. From rest in the holdable range, and from any state reached on the way between two
+//   holdable rests: the time-optimal one-reversal move on the tick grid (never braked first: 0 in
+//   1.6 x 10^6 such sweep plans). From other states: that move when the search finds one;
+//   otherwise the fallback, which is not time-optimal: braking arcs first (full drive against
+//   the motion until the velocity turns; along each the distance from any point between the two
+//   rests of full drive never grows, see planner_stages.hpp), then the one-reversal move from the
+//   turn. The fallback is taken at once where the coil, at rest or just turned, lies beyond the
+//   rest of the braking duty with braking overshooting the goal; at the very edge of that region a
+//   one-reversal move may exist within the turn's tick (0.05 % of the sweep's coasting starts),
+//   and the braked plan is then longer (median 25 % in the sweep). The braking arcs lead the
+//   profile (the last merged with the move's first stage when they drive alike); first_sign is
+//   that of the first stage, and switch_tick, end_tick, switch_q16 and end_q16 count from the
+//   start.
+// - How many arcs (lightly damped coils, zeta < 1, where each arc ends at a velocity turn within
+//   half a damped period): with A < reach one arc leaves the coil turned inside the holdable
+//   range, on the way between two holdable rests, so the move follows; with A < 3 reach (every
+//   state a move between holdable rests passes through, coasting on) at most two; with A <
+//   5 reach at most three (kMaxBrakingArcs), when the profile fits Profile::kCapacity = 8 stages.
 // - Refusals: duty_limit_invalid, state_out_of_range and target_not_holdable for inputs outside
 //   the above; move_too_long when an arc of the one-reversal move would last beyond the powers
-//   (arc 1 past 65533 ticks, or the braking arc from the tick after the switch past 65527);
-//   no_trim_solution only when no one-reversal move reaches the goal (a start with more energy
-//   than one reversal can remove). From rest in the holdable range, and from any state reached
-//   on the way between two holdable rests, over the whole documented range of model.hpp and any
-//   limit: no no_trim_solution, and move_too_long only where the exact continuous optimum has an
-//   arc within 64 ticks of 65535 or beyond (0 exceptions in 4 x 10^6 random plans, ldm-sweep;
-//   10^5 in the suite, tests/firmware/test_sweep.cpp). From arbitrary moving states within the
-//   bound above it may also refuse, rarely, right at the edge of the one-reversal region.
-// - Work is bounded (see plan_optimal); on the Cortex-M3 the worst measured plan is 16,771
-//   instructions over 15,246 plans (tests/qemu/test_planner_budget.cpp, budget 20,000).
+//   (arc 1 past 65533 ticks, or the braking arc from the tick after the switch past 65527), or a
+//   braking arc past 65534 ticks (an overdamped coil beyond a rest may creep in without its
+//   velocity turning); no_trim_solution only when three braking arcs are not enough (A of 5 reach
+//   or more, or three arcs and a move of more than five stages that does not merge with them). From
+//   rest in the holdable range, from any state reached on the way between two holdable rests and
+//   from any start with A < 3 reach (coasting, say), over the whole documented range of model.hpp
+//   and any limit: no no_trim_solution, and move_too_long only where the exact continuous optimum
+//   has an arc within 64 ticks of 65535 or beyond (0 exceptions in 2 x 10^6 random plans,
+//   ldm-sweep; 10^5 in the suite, tests/firmware/test_sweep.cpp).
+// - Work is bounded (see plan_optimal). On the Cortex-M3 (tests/qemu/test_planner_budget.cpp):
+//   the worst measured plan of the budget sweep from rest or between rests is 17,432 instructions
+//   (budget 20,000), from its coasting starts 21,330, braked first or not (budget 25,000; the
+//   application's 500 us planning deadline at 62.5 million instructions per second is 31,250).
+//   The costliest plans ldm-sweep finds, with the most trim solves, take more: up to 28,462 between
+//   two rests, 31,813 braked first and 48,860 from a coasting start without braking (the end
+//   search's bracket is that wide when the reversal lies in the turn's tick), beyond the deadline;
+//   the application then plans again from where the coil is by then.
 #pragma once
 
 #include <cstdint>
@@ -57,76 +87,141 @@ constexpr const char* to_string(PlanError e) {
   return "unknown plan error";
 }
 
-// Plans the time-optimal move from `start` (any state, moving or at rest) to rest at `target`
-// with |duty| <= limit. Work is bounded: per first sign tried (the second only in the rare
-// retry), a switch search of at most about (2 + 16) x 33 matrix-vector steps and an end search of
-// at most 3 x (1 + 2 x 16 + 8 + 2 x 16) + 2 x kExtraEnds trim solves, twice when near misses are
-// looked for. `probe` sees each stage start and end (planner::NoProbe: nothing).
+namespace planner {
+
+// How the search for a one-reversal move from one frame ended.
+enum class Outcome : std::uint8_t { found, too_long, beyond, none };
+struct OneReversal {
+  Outcome outcome = Outcome::none;
+  Arcs a{};
+  Found found{};
+};
+
+// The time-optimal one-reversal move from f.e0: the first sign's frame, and in the rare knife-edge
+// case that the tick-grid brake test misjudges (the stop falls between two ticks right at the
+// goal) the other sign's.
+template <class Probe>
+constexpr OneReversal one_reversal(const Model& m, const Frame& f, const Gamma& g, std::int64_t good_enough,
+                                   Probe& probe) {
+  OneReversal out;
+  probe.enter(PlanStage::first_sign);
+  const int sign = first_sign(m, f);
+  probe.leave(PlanStage::first_sign);
+  for (int attempt = 0; attempt < 2; ++attempt) {
+    out.a = arcs_for(f, attempt == 0 ? sign : -sign);
+    probe.enter(PlanStage::switch_search);
+    const Switch sw = switch_search(m, out.a);
+    probe.leave(PlanStage::switch_search);
+    if (!sw.ok) {
+      // Beyond the one-reversal region (driving the other way first only adds energy), or an
+      // arc too long for the powers in the first sign's frame (the other sign only helps at
+      // the knife edge, where both are short).
+      if (attempt == 0) {
+        out.outcome = sw.beyond ? Outcome::beyond : Outcome::too_long;
+        return out;
+      }
+      continue;
+    }
+    // Exact trims first; near misses (see trim_solve) only when none fits and the limit is
+    // close enough to the hold for them to be the answer.
+    EndSearch es{&m, out.a, g, f.shift, sw.n1, good_enough, 0};
+    probe.enter(PlanStage::end_search);
+    out.found = end_search(es, sw, probe);
+    probe.leave(PlanStage::end_search);
+    // With the reversal pinned to the turn's tick and no end admitting it, the coil is past the
+    // edge of the one-reversal region: neither near misses nor the other sign (which drives away
+    // first) reach the goal from there (none did in 6 x 10^6 sweep plans), braking does.
+    if (!out.found.ok && sw.turn_tick) break;
+    es.near = near_tolerance(m, out.a, f.shift);
+    if (!out.found.ok && es.near > 0) {
+      probe.enter(PlanStage::end_search);
+      out.found = end_search(es, sw, probe);
+      probe.leave(PlanStage::end_search);
+    }
+    if (out.found.ok) {
+      out.outcome = Outcome::found;
+      return out;
+    }
+  }
+  out.outcome = Outcome::none;
+  return out;
+}
+
+}  // namespace planner
+
+// Plans the move from `start` (any state, moving or at rest) to rest at `target` with
+// |duty| <= limit: the time-optimal one-reversal move when one exists; otherwise braking arcs
+// first (full drive against the motion until the velocity turns, at most kMaxBrakingArcs), then
+// the one-reversal move from where they leave the coil (not time-optimal: see above).
+// Work is bounded: one one-reversal search, plus one per braking arc. Each search is per first
+// sign tried (the second only in the rare retry) a switch search of at most about (2 + 16) x 33
+// matrix-vector steps and an end search of at most 3 x (1 + 2 x 16 + 8 + 2 x 16) + 2 x kExtraEnds
+// trim solves, twice when near misses are looked for; a search that finds the coil beyond the
+// one-reversal region stops at the switch search's turn. Each braking arc is one braking search
+// (at most 2 x 16 steps) and one advance. `probe` sees each stage start and end
+// (planner::NoProbe: nothing).
 template <class Probe>
 constexpr Expected<OptimalPlan, PlanError> plan_optimal(const Model& m, State start, PositionNm target,
                                                         Duty limit, Probe& probe) {
   using R = Expected<OptimalPlan, PlanError>;
+  using planner::Outcome;
   using planner::PlanStage;
   constexpr std::int32_t kStateLimit = 1 << 30;
-  if (limit.q16() <= 0 || limit.q16() > Duty::kOne) return R::failure(PlanError::duty_limit_invalid);
-  if (start.x_nm <= -kStateLimit || start.x_nm >= kStateLimit || start.y_nm <= -kStateLimit ||
-      start.y_nm >= kStateLimit || target.nm() <= -kStateLimit || target.nm() >= kStateLimit)
-    return R::failure(PlanError::state_out_of_range);
-  const std::int64_t gain = m.spec().gain_nm_per_duty;
-  const std::int64_t hold_q16 = fx::div_round(std::int64_t{target.nm()} * Duty::kOne, gain);
-  if (fx::abs64(hold_q16) >= limit.q16()) return R::failure(PlanError::target_not_holdable);
+  // One way out for every refusal (each builds an empty plan).
+  PlanError error = PlanError::duty_limit_invalid;
+  do {
+    if (limit.q16() <= 0 || limit.q16() > Duty::kOne) break;
+    error = PlanError::state_out_of_range;
+    if (start.x_nm <= -kStateLimit || start.x_nm >= kStateLimit || start.y_nm <= -kStateLimit ||
+        start.y_nm >= kStateLimit || target.nm() <= -kStateLimit || target.nm() >= kStateLimit)
+      break;
+    const std::int64_t gain = m.spec().gain_nm_per_duty;
+    const std::int64_t hold_q16 = fx::div_round(std::int64_t{target.nm()} * Duty::kOne, gain);
+    error = PlanError::target_not_holdable;
+    if (fx::abs64(hold_q16) >= limit.q16()) break;
 
-  const Duty hold = Duty::from_q16(static_cast<std::int32_t>(hold_q16));
-  const std::int32_t goal_nm = m.rest_nm(hold);
-  probe.enter(PlanStage::frame);
-  const planner::Frame f = planner::make_frame(m, start, hold_q16, limit);
-  const planner::Gamma g = planner::make_gamma(m);
-  const std::int64_t good_enough = planner::good_enough(m, g);
-  probe.leave(PlanStage::frame);
-  // Already at rest on the goal, within what a plan could do better: just hold.
-  if (fx::abs64(f.e0.x_nm) + fx::abs64(f.e0.y_nm) <= planner::at_goal_tolerance(m, f.shift)) {
-    OptimalPlan plan;
-    plan.hold = hold;
-    plan.goal_nm = goal_nm;
-    plan.profile.push(hold, Ticks{0});
-    return plan;
-  }
-  probe.enter(PlanStage::first_sign);
-  const int sign = planner::first_sign(m, f);
-  probe.leave(PlanStage::first_sign);
-  // The search in the frame of one first sign; a knife-edge case that the tick-grid brake test
-  // misjudges (the stop falls between two ticks right at the goal) is retried with the other.
-  for (int attempt = 0; attempt < 2; ++attempt) {
-    const planner::Arcs a = planner::arcs_for(f, attempt == 0 ? sign : -sign);
-    probe.enter(PlanStage::switch_search);
-    const planner::Switch sw = planner::switch_search(m, a);
-    probe.leave(PlanStage::switch_search);
-    // An arc too long for the powers in the first sign's frame is a move too long (the other
-    // sign only helps at the knife edge, where both are short).
-    if (!sw.ok) {
-      if (attempt == 0) return R::failure(PlanError::move_too_long);
-      continue;
-    }
-    // Exact trims first; near misses (see planner::trim_solve) only when none fits and the limit
-    // is close enough to the hold for them to be the answer.
-    planner::EndSearch es{&m, a, g, f.shift, sw.n1, good_enough, 0};
-    probe.enter(PlanStage::end_search);
-    planner::Found found = planner::end_search(es, sw, probe);
-    probe.leave(PlanStage::end_search);
-    es.near = planner::near_tolerance(m, a, f.shift);
-    if (!found.ok && es.near > 0) {
-      probe.enter(PlanStage::end_search);
-      found = planner::end_search(es, sw, probe);
-      probe.leave(PlanStage::end_search);
-    }
-    if (found.ok) {
-      probe.enter(PlanStage::profile);
-      const OptimalPlan plan = planner::make_plan(a, limit, hold, goal_nm, found);
-      probe.leave(PlanStage::profile);
+    const Duty hold = Duty::from_q16(static_cast<std::int32_t>(hold_q16));
+    const std::int32_t goal_nm = m.rest_nm(hold);
+    probe.enter(PlanStage::frame);
+    planner::Frame f = planner::make_frame(m, start, hold_q16, limit);
+    const planner::Gamma g = planner::make_gamma(m);
+    const std::int64_t good_enough = planner::good_enough(m, g);
+    probe.leave(PlanStage::frame);
+    // Already at rest on the goal, within what a plan could do better: just hold.
+    if (fx::abs64(f.e0.x_nm) + fx::abs64(f.e0.y_nm) <= planner::at_goal_tolerance(m, f.shift)) {
+      OptimalPlan plan;
+      plan.hold = hold;
+      plan.goal_nm = goal_nm;
+      plan.profile.push(hold, Ticks{0});
       return plan;
     }
-  }
-  return R::failure(PlanError::no_trim_solution);
+    // The one-reversal move, after braking arcs when there is none from where the coil is.
+    planner::Braked pre;
+    for (;;) {
+      const planner::OneReversal r = planner::one_reversal(m, f, g, good_enough, probe);
+      error = PlanError::move_too_long;
+      if (r.outcome == Outcome::too_long) break;
+      error = PlanError::no_trim_solution;
+      if (r.outcome == Outcome::found) {
+        probe.enter(PlanStage::profile);
+        const OptimalPlan plan = planner::make_plan(r.a, limit, hold, goal_nm, r.found, pre);
+        probe.leave(PlanStage::profile);
+        if (plan.profile[plan.profile.size() - 1].length.count() == 0) return plan;
+        break;  // more stages than a profile holds
+      }
+      if (pre.count == planner::kMaxBrakingArcs) break;
+      probe.enter(PlanStage::braking);
+      const planner::BrakeArc b = planner::brake_arc(m, f, f.e0);
+      probe.leave(PlanStage::braking);
+      error = PlanError::move_too_long;
+      if (!b.ok) break;
+      pre.sign[pre.count] = static_cast<std::int8_t>(b.drive);
+      pre.length[pre.count++] = b.ticks;
+      pre.ticks += b.ticks;
+      f.e0 = b.end;
+    }
+  } while (false);
+  return R::failure(error);
 }
 
 constexpr Expected<OptimalPlan, PlanError> plan_optimal(const Model& m, State start, PositionNm target,

@@ -1,6 +1,7 @@
 // The stages of the time-optimal generator (planner.hpp is the public entry): the planning
-// frame, the first sign, the switch search, the trim solve and the end search, each a function
-// of its own so it can be tested and budgeted on its own. Integer-only, bounded work, no heap.
+// frame, the first sign, the switch search, the trim solve and the end search, and the braking
+// arc of the fallback, each a function of its own so it can be tested and budgeted on its own.
+// Integer-only, bounded work, no heap.
 //
 // Derivation, and the names used for it
 // -------------------------------------
@@ -31,6 +32,12 @@
 // speed at the reversal, v = sqrt((s - eq2)^2 - d^2) (d = x - eq2), which the reversal's fraction
 // f of its tick changes linearly; f and the braking time tau follow linearly from v
 // (`bracket_share`), refined by a few braking searches when the bracket is wide.
+// Two cases have no switch after the turn of a backward start (or the first tick from rest):
+// braking from there already overshoots. If the coil then lies behind eq2, that braking is a
+// swing through eq2 past the goal, and every later state of arc 1 swings farther (KeepDriving is
+// monotone along arc 1): no one-reversal move in this frame (`beyond`), nor in the other sign's,
+// which drives away first. Otherwise the reversal lies within the tick of the turn
+// (`turn_tick`), which is then the bracket.
 //
 // Trim solve (`trim_solve`): the reversal tick j (a cell: n1 - 1, n1 or n1 + 1) and the last two
 // ticks before the end n carry free duties wa, wc, wb (wc only when j + 3 <= n). The end state is
@@ -55,8 +62,18 @@
 // (the time-optimal one on the tick grid): end_est, then later ends by a gallop and bisection,
 // then earlier ones from end_lo; then, when the rounding residual is poor, up to kExtraEnds later
 // ends for a better one. Bounded: at most 3 x (2 + 2 x 16 + 8 + 2 x 16) + 2 x kExtraEnds trim
-// solves. When nothing fits (the grid's braking test misjudged the sign at a knife edge),
-// plan_optimal falls back to the other first sign.
+// solves. When nothing fits (the grid's braking test misjudged the sign at a knife edge), the
+// search is retried with the other first sign; not when the reversal was pinned to the turn's
+// tick (there neither near misses nor the other sign reach the goal: the coil is past the edge of
+// the one-reversal region).
+//
+// Braking (`brake_arc`), the fallback when no one-reversal move exists: full drive against the
+// motion, with rest r, until the velocity turns. For any point c = (c, 0) between the rests of
+// full drive (the goal, or 0), d/dt |s - c|^2 = 2 w y (r - c) - 4 zeta w y^2 <= 0 while the
+// velocity keeps its sign (r - c has the sign of -y): the coil turns no farther from c than it
+// started. Undamped, each turn beyond a rest comes back past it by as much, so every arc takes
+// about two reaches off the amplitude; plan_optimal then plans the one-reversal move from the
+// turn, in the same frame (its bound still holds: |s| did not grow).
 #pragma once
 
 #include <cstdint>
@@ -97,7 +114,15 @@ namespace planner {
 
 // The stages, for a probe that watches them (the QEMU budget image counts instructions per
 // stage this way; NoProbe costs nothing).
-enum class PlanStage : std::uint8_t { frame, first_sign, switch_search, end_search, trim_solve, profile };
+enum class PlanStage : std::uint8_t {
+  frame,
+  first_sign,
+  switch_search,
+  end_search,
+  trim_solve,
+  profile,
+  braking
+};
 struct NoProbe {
   constexpr void enter(PlanStage) {}
   constexpr void leave(PlanStage) {}
@@ -124,30 +149,30 @@ struct Reach {
 template <class Pred>
 constexpr Reach last_true(const Model& m, State s, std::int32_t eq, Pred pred, unsigned first_k = 0) {
   // A caller that knows the answer is at least 2^first_k starts there (one step, not
-  // first_k + 1); if the guess overshoots, the search starts from the first tick.
+  // first_k + 1); if the guess overshoots, the search starts from the first tick. Then steps of
+  // 2^k, 2^(k+1), ... while pred holds, and down again, 2^(k-1) ... 1: one loop, so that the hot
+  // step is inlined once.
   unsigned k = first_k;
-  State cand = m.step(s, eq, k);
-  if (!pred(cand)) {
-    if (k == 0) return Reach{0, s, false};
-    k = 0;
-    cand = step_once(m, s, eq, 0);
-    if (!pred(cand)) return Reach{0, s, false};
-  }
-  s = cand;
-  std::uint32_t n = std::uint32_t{1} << k;
+  std::uint32_t n = 0;
+  bool growing = true;
   for (;;) {
-    if (k >= Model::kPowers) return Reach{n, s, true};
-    cand = m.step(s, eq, k);  // offset 2^(k+1)
-    if (!pred(cand)) break;
-    s = cand;
-    n <<= 1;
-    ++k;
-  }
-  for (unsigned j = k; j-- > 0;) {
-    cand = m.step(s, eq, j);
+    if (growing && k >= Model::kPowers) return Reach{n, s, true};
+    const State cand = m.step(s, eq, k);
     if (pred(cand)) {
       s = cand;
-      n += std::uint32_t{1} << j;
+      n += std::uint32_t{1} << k;
+      if (!growing) {
+        if (k == 0) break;
+        --k;
+      } else if (n != std::uint32_t{1} << k) {
+        ++k;  // from offset 2^k on, each step doubles the offset
+      }
+    } else if (growing && n == 0 && k != 0) {
+      k = 0;  // the guess overshot: from the first tick
+    } else {
+      growing = false;
+      if (k == 0) break;
+      --k;
     }
   }
   return Reach{n, s, false};
@@ -181,7 +206,11 @@ constexpr State negate(State s) { return State{-s.x_nm, -s.y_nm}; }
 
 // v * 2^up, rounded to nearest when up < 0 (the caller keeps v * 2^up within int64).
 [[gnu::noinline]] constexpr std::int64_t scale_pow2(std::int64_t v, int up) {
-  return up >= 0 ? v * (std::int64_t{1} << up) : fx::shift_round(v, static_cast<unsigned>(-up));
+  if (up >= 0)
+    return static_cast<std::int64_t>(fx::shl64(static_cast<std::uint64_t>(v), static_cast<unsigned>(up)));
+  // As fx::shift_round: the magnitude rounded half away from zero, (|v| / 2^(n - 1) + 1) / 2.
+  const std::uint64_t q = (fx::shr64(fx::magnitude(v), static_cast<unsigned>(-up - 1)) + 1) >> 1;
+  return v < 0 ? -static_cast<std::int64_t>(q) : static_cast<std::int64_t>(q);
 }
 
 struct Frame {
@@ -223,25 +252,28 @@ constexpr Frame make_frame(const Model& m, State start, std::int64_t hold_q16, D
   return f;
 }
 
-// num / den * 2^16 (truncated), with about 15 significant bits: one 32-bit division when
-// num < 2^16 after both are scaled to keep 16 bits of den. Saturates at 2^31 - 1 (and for
-// den == 0).
-constexpr std::uint32_t ratio_q16(std::uint64_t num, std::uint64_t den) {
+// num / den * 2^16 (truncated), with about 15 significant bits of the larger of the two (a num
+// far below den keeps fewer of its own): one 32-bit division once both are scaled to keep 16 bits
+// of the larger. Saturates at 2^31 - 1 (and for den == 0). 32-bit arguments: every caller's are
+// (speeds and trim duties).
+constexpr std::uint32_t ratio_q16(std::uint32_t num, std::uint32_t den) {
   // Keep 16 bits of the larger, so that num << 16 fits 32 bits (fractions keep all of den's).
-  const std::uint64_t big = num > den ? num : den;
+  const std::uint32_t big = num > den ? num : den;
   const unsigned bb = fx::bit_length(big);
   const unsigned drop = bb > 16 ? bb - 16 : 0;
   num >>= drop;
   den >>= drop;
   if (den == 0) return 0x7FFF'FFFFu;
-  const std::uint32_t q = (static_cast<std::uint32_t>(num) << 16) / static_cast<std::uint32_t>(den);
+  const std::uint32_t q = (num << 16) / den;
   return q > 0x7FFF'FFFFu ? 0x7FFF'FFFFu : q;
 }
 
 // A start this close to the goal (L1, frame units: gain / 2^22 nm) is at rest on it already.
 constexpr std::int64_t gain_times_pow2(const Model& m, int sh) {  // gain * 2^sh, saturating
   const std::int64_t gain = m.spec().gain_nm_per_duty;
-  return sh >= 0 ? (sh >= 33 ? INT64_MAX : gain << sh) : (sh <= -63 ? 0 : gain >> -sh);
+  const auto g = static_cast<std::uint64_t>(gain);
+  return static_cast<std::int64_t>(sh >= 0 ? (sh >= 33 ? INT64_MAX : fx::shl64(g, static_cast<unsigned>(sh)))
+                                           : (sh <= -63 ? 0 : fx::shr64(g, static_cast<unsigned>(-sh))));
 }
 constexpr std::int64_t at_goal_tolerance(const Model& m, int shift) { return gain_times_pow2(m, shift - 22); }
 
@@ -253,19 +285,27 @@ constexpr std::int64_t at_goal_tolerance(const Model& m, int shift) { return gai
 // tick, so x_stop = x_k + theta y_k g / 2 (dx/dt = theta y per tick; theta ~ the one-tick
 // matrix's a12). The tick grid alone reads a stop within the first tick as the start itself
 // (the first sign then comes out wrong for tiny moves from moving states) and misses the top of
-// a fast arc by up to R theta^2 / 8 (the switch then lands a tick late).
-constexpr std::int64_t fine_stop(const Model& m, const Braking& b, std::int32_t eq) {
-  if (b.last.y_nm <= 0) return b.last.x_nm;
-  const State next = step_once(m, b.last, eq, 0);
-  const auto yk = static_cast<std::uint64_t>(b.last.y_nm);
-  const std::uint64_t drop = yk + fx::magnitude(next.y_nm);
-  const std::uint32_t g = ratio_q16(yk, drop);                                                   // Q16, <= 1
+// a fast arc by up to R theta^2 / 8 (the switch then lands a tick late). The same fraction g
+// gives how long braking lasts, in ticks * 2^16 (saturating at 2^32 - 1): the ticks with a
+// positive velocity plus the fraction of the next one before the velocity's zero.
+struct Stop {
+  std::int64_t x = 0;
+  std::uint32_t tau_q16 = 0;
+};
+constexpr Stop fine_stop(const Model& m, const Braking& b, std::int32_t eq) {
+  const std::uint32_t whole = b.ticks >= 0xFFFFu ? 0xFFFF'0000u : b.ticks << 16;
+  if (b.last.y_nm <= 0) return Stop{b.last.x_nm, whole};
+  const State next = step_once(m, b.last, eq, 0);  // y <= 0
+  const auto yk = static_cast<std::uint32_t>(b.last.y_nm);
+  const std::uint32_t g =
+      ratio_q16(yk, yk + static_cast<std::uint32_t>(fx::magnitude(next.y_nm)));                  // <= 2^16
   const std::uint64_t move = (static_cast<std::uint64_t>(m.power(0).a12) * yk) >> Model::kFrac;  // theta y_k
-  return std::int64_t{b.last.x_nm} + static_cast<std::int64_t>((move * g) >> 17);
+  return Stop{std::int64_t{b.last.x_nm} + static_cast<std::int64_t>((move * g) >> 17),
+              whole + (g > 0xFFFFu ? 0xFFFFu : g)};
 }
 constexpr std::int64_t stop_x_fine(const Model& m, State s, std::int32_t eq) {
   unsigned hint = 0;
-  return fine_stop(m, brake(m, s, eq, hint), eq);
+  return fine_stop(m, brake(m, s, eq, hint), eq).x;
 }
 
 // +1 when the move drives toward + first. Moving forward (or at rest): brake now and see where
@@ -325,7 +365,7 @@ struct KeepDriving {
         (static_cast<std::uint64_t>(m->power(0).a12) * static_cast<std::uint64_t>(b.last.y_nm)) >>
         (Model::kFrac + 1);
     if (std::int64_t{b.last.x_nm} + static_cast<std::int64_t>(half_move) < 0) return true;
-    return fine_stop(*m, b, eq2) < 0;
+    return fine_stop(*m, b, eq2).x < 0;
   }
 };
 
@@ -338,18 +378,12 @@ struct Switch {
   std::uint32_t end_lo = 0;  // the end tick lies in [end_lo, end_hi] (almost always)
   std::uint32_t end_hi = 0;
   std::uint32_t end_est = 0;  // the estimated time-optimal end tick
+  // No one-reversal move in this frame (nor in the other sign's): the coil, at rest or just
+  // turned by arc 1, lies behind eq2 and braking from its first moving state overshoots the goal.
+  bool beyond = false;
+  // The reversal must lie within the tick of the turn (braking right after it overshoots).
+  bool turn_tick = false;
 };
-
-// How long braking lasts, in ticks * 2^16 (saturating at 2^32 - 1): the ticks with a positive
-// velocity plus the fraction of the next one before the velocity's zero.
-constexpr std::uint32_t braking_tau_q16(const Model& m, std::int32_t eq2, const Braking& b) {
-  const std::uint32_t whole = b.ticks >= 0xFFFFu ? 0xFFFF'0000u : b.ticks << 16;
-  if (b.last.y_nm <= 0) return whole;
-  const State after = step_once(m, b.last, eq2, 0);  // y <= 0
-  const auto y0 = static_cast<std::uint64_t>(b.last.y_nm);
-  const std::uint32_t g = ratio_q16(y0, y0 + fx::magnitude(after.y_nm));  // <= 2^16
-  return whole + (g > 0xFFFFu ? 0xFFFFu : g);
-}
 
 // One side of the end estimate's bracket: a reversal at fraction f (Q16) of its tick, the
 // braking that follows (tau, ticks * 2^16 from the reversal), where it stops (s, frame) and the
@@ -415,12 +449,19 @@ constexpr Switch switch_search(const Model& m, const Arcs& a) {
     // From rest the first tick of arc 1 sets it moving: the peak is counted from there.
     unsigned no_hint = 0;
     const bool at_rest = s_a.y_nm <= 0;
-    const Braking peak = brake(m, at_rest ? step_once(m, s_a, a.eq1, 0) : s_a, a.eq1, no_hint);
+    const State moving = at_rest ? step_once(m, s_a, a.eq1, 0) : s_a;
+    // At rest behind eq2 (keep() holds at rest whatever the distance): when braking from the
+    // first moving state already swings past the goal, nothing later on arc 1 stops short.
+    if (at_rest && moving.x_nm < a.eq2 && !keep(moving)) {
+      out.beyond = true;
+      return out;
+    }
+    const Braking peak = brake(m, moving, a.eq1, no_hint);
     const std::uint64_t peak_ticks = std::uint64_t{peak.ticks} + (at_rest ? 1 : 0);
     const unsigned bits = peak.saturated ? Model::kPowers : fx::bit_length(peak_ticks + 1);
     std::uint32_t n = 0;
     for (unsigned j = bits; j-- > 0;) {
-      const State cand = m.step(p, a.eq1, j);
+      const State cand = step_once(m, p, a.eq1, j);  // each step is followed by a braking search
       if (keep(cand)) {
         p = cand;
         n += std::uint32_t{1} << j;
@@ -428,8 +469,15 @@ constexpr Switch switch_search(const Model& m, const Arcs& a) {
     }
     n1 += n;
   } else if (n_a > 0) {
-    // Braking right after the turn already overshoots: the reversal lies within the tick of the
-    // turn itself, so the bracket is that tick.
+    // Braking right after the turn already overshoots. With the coil behind eq2 that braking is
+    // a swing through eq2 past the goal, and every later state of arc 1 swings farther (keep()
+    // is monotone along it): no one-reversal move. Otherwise the reversal lies within the tick
+    // of the turn itself, so the bracket is that tick.
+    if (s_a.x_nm < a.eq2) {
+      out.beyond = true;
+      return out;
+    }
+    out.turn_tick = true;
     n1 = n_a - 1;
     p = before_turn;
   }
@@ -455,8 +503,9 @@ constexpr Switch switch_search(const Model& m, const Arcs& a) {
   // the stop points when the window is narrow; in a wide one (one direction of drive much
   // weaker than the other) by the speeds they imply, narrowed by a few braking searches at the
   // interpolated fraction. Stops stay within int32 (the frame's bound).
-  EndBracket lo{0, braking_tau_q16(m, a.eq2, b0), static_cast<std::int32_t>(fine_stop(m, b0, a.eq2)), 0};
-  EndBracket hi{65536, braking_tau_q16(m, a.eq2, b1), static_cast<std::int32_t>(fine_stop(m, b1, a.eq2)), 0};
+  const Stop s0 = fine_stop(m, b0, a.eq2), s1 = fine_stop(m, b1, a.eq2);
+  EndBracket lo{0, s0.tau_q16, static_cast<std::int32_t>(s0.x), 0};
+  EndBracket hi{65536, s1.tau_q16, static_cast<std::int32_t>(s1.x), 0};
   std::uint64_t t = (std::uint64_t{n1} << 16) + lo.tau_q16;
   const std::int64_t d = std::int64_t{p.x_nm} - a.eq2;
   if (lo.s < 0 && hi.s >= 0) {
@@ -482,8 +531,9 @@ constexpr Switch switch_search(const Model& m, const Arcs& a) {
       const auto eq_f = static_cast<std::int32_t>(a.eq2 + ((std::int64_t{a.eq1} - a.eq2) * f >> 16));
       const Braking b = brake(m, step_once(m, p, eq_f, 0), a.eq2, hint);
       if (b.saturated) break;
-      const std::uint32_t tau = braking_tau_q16(m, a.eq2, b);
-      const auto stop = static_cast<std::int32_t>(fine_stop(m, b, a.eq2));
+      const Stop sb = fine_stop(m, b, a.eq2);
+      const std::uint32_t tau = sb.tau_q16;
+      const auto stop = static_cast<std::int32_t>(sb.x);
       const EndBracket at{f, tau > 0xFFFE'FFFFu ? 0xFFFF'FFFFu : tau + 65536u, stop,
                           speed_of(stop, a.eq2, d)};
       (at.s < 0 ? lo : hi) = at;
@@ -502,24 +552,14 @@ constexpr Switch switch_search(const Model& m, const Arcs& a) {
 // Stage 3: the trim solve.
 
 // gamma = (I - Phi)(G, 0) from the one-tick matrix, exactly (nm * 2^-30 per full duty), then
-// scaled to about 2^28 for the int32 steps: gamma = v * 2^(exp - 30) nm per full duty.
+// scaled to about 2^28 for the int32 steps: gamma = v * 2^(exp - 30) nm per full duty. The model
+// builds it (Model::trim_response).
 struct Gamma {
   State v{};
   int exp = 0;
 };
 
-constexpr Gamma make_gamma(const Model& m) {
-  const Mat2& phi = m.power(0);
-  const std::int64_t gain = m.spec().gain_nm_per_duty;
-  const std::int64_t gx = ((std::int64_t{1} << Model::kFrac) - phi.a11) * gain;  // < 2^61
-  const std::int64_t gy = -std::int64_t{phi.a21} * gain;
-  const std::uint64_t big = fx::magnitude(gx) > fx::magnitude(gy) ? fx::magnitude(gx) : fx::magnitude(gy);
-  Gamma g;
-  g.exp = static_cast<int>(fx::bit_length(big)) - 28;
-  const auto scale = [&g](std::int64_t v) { return static_cast<std::int32_t>(scale_pow2(v, -g.exp)); };
-  g.v = State{scale(gx), scale(gy)};
-  return g;
-}
+constexpr Gamma make_gamma(const Model& m) { return Gamma{m.trim_response(), m.trim_response_exp()}; }
 
 constexpr std::int64_t cross(State u, State v) {
   return std::int64_t{u.x_nm} * v.y_nm - std::int64_t{u.y_nm} * v.x_nm;
@@ -599,17 +639,13 @@ constexpr bool solve_cramer(std::int64_t num, const fx::Reciprocal& inv_det, uns
 // num * 2^up / den, within |num * 2^up / den| * 2^-14 + 1: 16 significant bits of den, one
 // 32-bit division (den != 0). Saturates at +-2^40 (beyond any duty).
 constexpr std::int64_t approx_div(std::int64_t num, std::int64_t den, int up = 0) {
-  std::uint64_t an = fx::magnitude(num);
-  std::uint64_t ad = fx::magnitude(den);
-  const unsigned bd = fx::bit_length(ad);
-  const int sd = bd > 16 ? static_cast<int>(bd) - 16 : 0;  // ad >> sd in [2^15, 2^16)
-  const unsigned bnum = fx::bit_length(an);
-  const int sn = bnum > 31 ? static_cast<int>(bnum) - 31 : 0;  // an >> sn < 2^31
-  const auto q32 = static_cast<std::uint32_t>(an >> sn) / static_cast<std::uint32_t>(ad >> sd);
+  int sn = 0, sd = 0;  // |num| >> sn < 2^31, |den| >> sd in [2^15, 2^16)
+  const std::uint32_t q32 =
+      fx::top_bits(fx::magnitude(num), 31, sn) / fx::top_bits(fx::magnitude(den), 16, sd);
   const int shift = sn - sd + up;  // num * 2^up / den ~= q32 * 2^shift
   std::uint64_t q;
   if (shift >= 0) {
-    q = shift >= 24 ? (std::uint64_t{1} << 40) : std::uint64_t{q32} << shift;
+    q = shift >= 24 ? (std::uint64_t{1} << 40) : fx::shl64(q32, static_cast<unsigned>(shift));
     if (q > (std::uint64_t{1} << 40)) q = std::uint64_t{1} << 40;
   } else {
     q = shift <= -32 ? 0 : q32 >> -shift;
@@ -748,8 +784,24 @@ constexpr Trim near_miss(const TrimSystem& t, int up, std::int64_t lo, std::int6
   out.status = 0;
   out.wa = static_cast<std::int32_t>(w);  // within [lo, hi]: |w| < 2^17
   // Frame units -> the residual's units (nm * 2^(47 - exp)).
-  out.residual = up + 1 >= 0 ? err << (up + 1 > 30 ? 30 : up + 1) : err >> -(up + 1);
+  const auto uerr = static_cast<std::uint64_t>(err);  // >= 0
+  out.residual = static_cast<std::int64_t>(
+      up + 1 >= 0 ? fx::shl64(uerr, static_cast<unsigned>(up + 1 > 30 ? 30 : up + 1))
+                  : fx::shr64(uerr, static_cast<unsigned>(-(up + 1))));
   return out;
+}
+
+// |z| 2^up > (|a| + |b| + |c|) w_max: one coordinate of the end beyond what the free ticks can move
+// (r < 2^49), exactly for up >= 0 (|z| 2^up > r is |z| > floor(r / 2^up) for an integer |z|), and
+// never a false "exceeds" for up < 0.
+[[gnu::noinline]] constexpr bool beyond_reach(std::int32_t z, std::int32_t a, std::int32_t b, std::int32_t c,
+                                              std::int64_t w_max, int up) {
+  const auto r = static_cast<std::uint64_t>(
+      static_cast<std::int64_t>(std::uint64_t{fx::magnitude(a)} + fx::magnitude(b) + fx::magnitude(c)) *
+      w_max);
+  const std::uint64_t az = fx::magnitude(z);
+  return up < 0 ? fx::shr64(az, static_cast<unsigned>(-up)) > r
+                : az > fx::shr64(r, static_cast<unsigned>(up));
 }
 
 // Solves the trims for reversal tick j and end n (see the derivation above). When the exact
@@ -765,16 +817,11 @@ constexpr Trim trim_solve(const Arcs& a, const Gamma& g, int shift, const TrimSy
   const int up = 46 - g.exp - shift;  // frame -> Gamma units * Q16
   // Necessary condition, no division: the free ticks move each coordinate of the end state by at
   // most the sum of their responses times the largest trim.
-  {
-    const std::int64_t w_max = -lo > hi ? -lo : hi;  // Q16
-    for (int i = 0; i < 2; ++i) {
-      const auto pick = [i](State v) { return fx::abs64(i == 0 ? v.x_nm : v.y_nm); };
-      const std::int64_t r = (pick(t.ma) + pick(t.mb) + (t.three ? pick(t.mc) : 0)) * w_max;  // < 2^49
-      // |z| 2^up > r, exactly for up >= 0 (|z| < 2^31), and never a false "exceeds" for up < 0.
-      const std::int64_t az = pick(t.z0);
-      if (up < 0 ? (az >> -up) > r : up <= 32 ? (az << up) > r : az > (r >> up)) return out;
-    }
-  }
+  const std::int64_t w_max = -lo > hi ? -lo : hi;  // Q16
+  const State mc = t.three ? t.mc : State{};
+  if (beyond_reach(t.z0.x_nm, t.ma.x_nm, t.mb.x_nm, mc.x_nm, w_max, up) ||
+      beyond_reach(t.z0.y_nm, t.ma.y_nm, t.mb.y_nm, mc.y_nm, w_max, up))
+    return out;
   const std::int64_t det = cross(t.ma, t.mb);
   if (det == 0) return out;
   const fx::Reciprocal inv_det{det};
@@ -973,39 +1020,107 @@ constexpr Found end_search(EndSearch& es, const Switch& sw, Probe&& probe = Prob
 }
 
 // ---------------------------------------------------------------------------------------------
+// Stage 5, the fallback: braking arcs.
+
+// One braking arc from s (frame): full drive against the motion until the velocity turns; from
+// rest, toward the rest on the coil's side of the goal (the first tick sets it moving). Along the
+// arc |s| (the distance from the goal) never grows (see the derivation above). `end` is the state
+// after `ticks` ticks, the velocity turned.
+struct BrakeArc {
+  bool ok = false;  // false: the velocity does not turn within the powers
+  int drive = 0;    // sign of the duty: -1 for -limit
+  std::uint32_t ticks = 0;
+  State end{};
+};
+
+constexpr BrakeArc brake_arc(const Model& m, const Frame& f, State s) {
+  BrakeArc out;
+  const bool forward = s.y_nm > 0 || (s.y_nm == 0 && s.x_nm < 0);
+  out.drive = forward ? -1 : 1;
+  const std::int32_t eq = forward ? f.dev_minus : f.dev_plus;
+  // Mirrored so that the motion is forward (brake() searches for y > 0).
+  const std::int32_t mirrored_eq = forward ? eq : -eq;
+  State c = forward ? s : negate(s);
+  std::uint32_t n = 1;  // the tick in which the velocity turns
+  if (c.y_nm <= 0) {
+    c = step_once(m, c, mirrored_eq, 0);
+    ++n;
+  }
+  unsigned hint = 0;
+  const Braking b = brake(m, c, mirrored_eq, hint);
+  n += b.ticks;
+  if (b.saturated || n >= Model::kMaxArcTicks) return out;
+  // The state by the model, as the plan's own arcs are computed; at the turn the single
+  // advance may round the velocity to the old side, and one more tick settles it.
+  State e = m.advance(s, eq, n);
+  if (forward ? e.y_nm > 0 : e.y_nm < 0) {
+    e = step_once(m, e, eq, 0);
+    ++n;
+  }
+  out.ok = true;
+  out.ticks = n;
+  out.end = e;
+  return out;
+}
+
+// ---------------------------------------------------------------------------------------------
 // The profile from a found trim.
 
-// num / den * 2^16 with about 15 significant bits (den != 0).
+// num / den * 2^16 with about 15 significant bits (den != 0, |num|, |den| < 2^32: trim duties).
 constexpr std::int64_t signed_ratio_q16(std::int64_t num, std::int64_t den) {
-  const auto q = static_cast<std::int64_t>(ratio_q16(fx::magnitude(num), fx::magnitude(den)));
+  const auto q = static_cast<std::int64_t>(ratio_q16(static_cast<std::uint32_t>(fx::magnitude(num)),
+                                                     static_cast<std::uint32_t>(fx::magnitude(den))));
   return (num < 0) != (den < 0) ? -q : q;
 }
 
-constexpr OptimalPlan make_plan(const Arcs& a, Duty limit, Duty hold, std::int32_t goal_nm, const Found& f) {
+// Braking arcs before the one-reversal move, at most (the fallback, see plan_optimal), and the
+// ones a plan has: their signs (+1: +limit) and lengths.
+constexpr int kMaxBrakingArcs = 3;
+struct Braked {
+  int count = 0;
+  std::uint32_t ticks = 0;  // all of them
+  std::int8_t sign[kMaxBrakingArcs]{};
+  std::uint32_t length[kMaxBrakingArcs]{};
+};
+
+// The plan: the braking arcs `pre` (none for the time-optimal move), the last merged with arc 1
+// when they drive alike, then the one-reversal move; its instants count from the start. When the
+// stages do not fit the profile, its last stage is not the hold (length 0): the caller checks.
+constexpr OptimalPlan make_plan(const Arcs& a, Duty limit, Duty hold, std::int32_t goal_nm, const Found& f,
+                                const Braked& pre = Braked{}) {
   OptimalPlan out;
   out.hold = hold;
   out.goal_nm = goal_nm;
-  out.first_sign = static_cast<std::int8_t>(a.sign);
+  out.first_sign = static_cast<std::int8_t>(pre.count > 0 ? pre.sign[0] : a.sign);
   const Trim& t = f.trim;
   const std::uint32_t mid_reverse = f.end - f.j - (t.three ? 3 : 2);
-  const Duty drive = a.sign > 0 ? limit : -limit;
   const auto real = [&](std::int64_t w) {
     return Duty::from_q16(static_cast<std::int32_t>(hold.q16() + a.sign * w));
   };
-  if (f.j > 0) out.profile.push(drive, Ticks{f.j});
+  const auto drive = [limit](int sign) { return sign > 0 ? limit : -limit; };
+  std::uint32_t arc1 = f.j;
+  for (int i = 0; i < pre.count; ++i) {
+    std::uint32_t n = pre.length[i];
+    if (i + 1 == pre.count && pre.sign[i] == a.sign) {
+      n += arc1;
+      arc1 = 0;
+    }
+    out.profile.push(drive(pre.sign[i]), Ticks{n});
+  }
+  if (arc1 > 0) out.profile.push(drive(a.sign), Ticks{arc1});
   out.profile.push(real(t.wa), Ticks{1});
-  if (mid_reverse > 0) out.profile.push(-drive, Ticks{mid_reverse});
+  if (mid_reverse > 0) out.profile.push(drive(-a.sign), Ticks{mid_reverse});
   if (t.three) out.profile.push(real(t.wc), Ticks{1});
   out.profile.push(real(t.wb), Ticks{1});
   out.profile.push(hold, Ticks{0});
-  out.switch_tick = f.j;
-  out.end_tick = f.end;
+  out.switch_tick = pre.ticks + f.j;
+  out.end_tick = pre.ticks + f.end;
   out.trim1 = real(t.wa);
   out.trim2 = real(t.wb);
   // Effective instants: the time spent at arc 1 in the reversal tick moves the reversal; the
   // time spent at the goal's duty in the trailing free ticks moves the end.
-  out.switch_q16 = (std::int64_t{f.j} << 16) + signed_ratio_q16(t.wa - a.w2, a.w1 - a.w2);
-  out.end_q16 = (std::int64_t{f.end} << 16) - (t.three ? signed_ratio_q16(a.w2 - t.wc, a.w2) : 0) -
+  out.switch_q16 = (std::int64_t{out.switch_tick} << 16) + signed_ratio_q16(t.wa - a.w2, a.w1 - a.w2);
+  out.end_q16 = (std::int64_t{out.end_tick} << 16) - (t.three ? signed_ratio_q16(a.w2 - t.wc, a.w2) : 0) -
                 signed_ratio_q16(a.w2 - t.wb, a.w2);
   return out;
 }

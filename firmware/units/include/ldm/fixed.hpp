@@ -69,6 +69,55 @@ constexpr unsigned bit_length(std::uint64_t v) {
   return v == 0 ? 0u : 64u - static_cast<unsigned>(__builtin_clzll(v));
 }
 
+// 64-bit shifts by a variable count (0 from 64 on), out of line: each is eight instructions on a
+// Cortex-M3, for code where the count varies and a call costs less flash than the shift.
+[[gnu::noinline]] constexpr std::uint64_t shr64(std::uint64_t v, unsigned n) { return n >= 64 ? 0 : v >> n; }
+[[gnu::noinline]] constexpr std::uint64_t shl64(std::uint64_t v, unsigned n) { return n >= 64 ? 0 : v << n; }
+
+// The leading `bits` (1..32) bits of v: v >> s, with s the bits dropped (0 when v has no more than
+// `bits` significant bits).
+[[gnu::noinline]] constexpr std::uint32_t top_bits(std::uint64_t v, unsigned bits, int& s) {
+  const unsigned b = bit_length(v);
+  s = b > bits ? static_cast<int>(b - bits) : 0;
+  return static_cast<std::uint32_t>(shr64(v, static_cast<unsigned>(s)));
+}
+
+// a / d truncated, and the remainder in *rem (when given), for every a and d != 0 (d == 0
+// gives 0 and a). No 64-bit division instruction or library call (libgcc's __udivmoddi4 alone
+// is 700 bytes of flash on a Cortex-M3): a divisor below 2^16 takes three 32-bit divisions (the
+// high word, then the low word's two 16-bit digits, each partial dividend below d * 2^16), a
+// larger one shifting and subtracting, one step per bit of the quotient.
+[[gnu::noinline]] constexpr std::uint64_t udiv64(std::uint64_t a, std::uint64_t d,
+                                                 std::uint64_t* rem = nullptr) {
+  std::uint64_t q = 0;
+  if (d >> 16 == 0) {
+    if (d != 0) {
+      const auto d32 = static_cast<std::uint32_t>(d);
+      const auto hi = static_cast<std::uint32_t>(a >> 32), lo = static_cast<std::uint32_t>(a);
+      const std::uint32_t q_hi = hi / d32;
+      const std::uint32_t p_mid = ((hi - q_hi * d32) << 16) | (lo >> 16);
+      const std::uint32_t q_mid = p_mid / d32;
+      const std::uint32_t p_lo = ((p_mid - q_mid * d32) << 16) | (lo & 0xFFFFu);
+      const std::uint32_t q_lo = p_lo / d32;
+      q = (std::uint64_t{q_hi} << 32) | (q_mid << 16 | q_lo);
+      a = p_lo - q_lo * d32;
+    }
+  } else if (a >= d) {
+    // d * 2^s has the bit length of a: it cannot wrap.
+    unsigned s = bit_length(a) - bit_length(d);
+    d = shl64(d, s);
+    for (++s; s > 0; --s, d >>= 1) {
+      q <<= 1;
+      if (a >= d) {
+        a -= d;
+        q |= 1;
+      }
+    }
+  }
+  if (rem != nullptr) *rem = a;
+  return q;
+}
+
 // n / d rounded to nearest, ties away from zero: exact for every n and d != 0, except
 // INT64_MIN / -1 (2^63), which saturates to INT64_MAX. d == 0 saturates by the sign of n
 // (0 for n == 0).
@@ -78,7 +127,7 @@ constexpr std::int64_t div_round(std::int64_t n, std::int64_t d) {
   if (d == 0) return an == 0 ? 0 : (n < 0 ? INT64_MIN : INT64_MAX);
   const std::uint64_t ad = magnitude(d);
   // an + ad / 2 <= 2^63 + 2^62: no wrap in 64 unsigned bits.
-  return signed_of((an + ad / 2) / ad, neg);
+  return signed_of(udiv64(an + ad / 2, ad), neg);
 }
 
 }  // namespace ldm::fx
@@ -98,7 +147,8 @@ class Reciprocal {
     exp_ = static_cast<int>(bit_length(a)) - 31;
     std::uint32_t dn;
     if (exp_ > 0) {
-      const std::uint64_t r = (a + (std::uint64_t{1} << (exp_ - 1))) >> exp_;
+      const auto e = static_cast<unsigned>(exp_);
+      const std::uint64_t r = shr64(a + shl64(1, e - 1), e);
       if (r >> 31 != 0) {  // rounding carried into bit 31
         dn = 1u << 30;
         ++exp_;
@@ -106,7 +156,7 @@ class Reciprocal {
         dn = static_cast<std::uint32_t>(r);
       }
     } else {
-      dn = static_cast<std::uint32_t>(a << -exp_);
+      dn = static_cast<std::uint32_t>(shl64(a, static_cast<unsigned>(-exp_)));
     }
     inv_ = inverse(dn);
   }

@@ -5,6 +5,8 @@
 #include <compare>
 #include <cstdint>
 
+#include "ldm/fixed.hpp"
+
 namespace ldm {
 
 // A signed PWM duty in Q16: 65536 is +100 %, -65536 is -100 %. Sign is the bridge direction.
@@ -20,7 +22,8 @@ class Duty {
   // to +-(2^31 - 1).
   static constexpr Duty from_centi_pct(std::int32_t centi_pct) {
     const std::int64_t num = std::int64_t{centi_pct} * kOne;  // |num| < 2^47
-    const std::int64_t q = num >= 0 ? (num + 5000) / 10000 : -((-num + 5000) / 10000);
+    const auto mag = static_cast<std::int64_t>(fx::udiv64(fx::magnitude(num) + 5000, 10000));
+    const std::int64_t q = num >= 0 ? mag : -mag;
     return Duty{q > INT32_MAX ? INT32_MAX : q < -INT32_MAX ? -INT32_MAX : static_cast<std::int32_t>(q)};
   }
   static constexpr Duty full() { return Duty{kOne}; }
