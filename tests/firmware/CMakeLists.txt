@@ -40,3 +40,9 @@ add_dependencies(test_firmware firmware_freestanding_check)
 add_executable(ldm-trace-host trace_host.cpp)
 target_include_directories(ldm-trace-host PRIVATE ${PROJECT_SOURCE_DIR}/tests/common ${PROJECT_SOURCE_DIR}/boards/common)
 target_link_libraries(ldm-trace-host PRIVATE ldm_firmware ldm_hal_fake)
+
+# The CAN node in front of the application, against the exact host plant: every command, its
+# answer, every refusal's Error frame, the periods, the watchdog, bus-off.
+ldm_add_test(test_can_node
+  SOURCES test_can_node.cpp
+  LIBS ldm_firmware ldm_hal_fake ldm_plant)

@@ -49,6 +49,7 @@ enum class AppState : std::uint8_t { idle, moving, holding, fault };
 // A refused command, for the main loop to report (a CAN Error frame).
 struct Refusal {
   CommandKind command = CommandKind::move;
+  std::uint8_t tag = 0;  // the command's
   Reject reason = Reject::none;
   PlanError plan_error{};  // when reason is plan_failed
   std::uint32_t tick = 0;  // the tick it was refused at (or taken at, for a plan that failed)
@@ -101,6 +102,12 @@ class App {
   // first tick, as if it had been held before.
   void hold_from_start(Duty hold) { sched_.submit_asap(single_stage(hold)); }
 
+  // Any context: the safe state at once (bridge off, latched with `reason`), for a transport's
+  // watchdog or an e-stop frame seen in its receive interrupt. The producer still queues its
+  // estop command after it, so the tick forgets the move as an e-stop does (the first reason
+  // stays).
+  void trip(Fault reason) { sched_.fault(reason); }
+
   // Producer: queues a command for the next tick, or refuses it (counted, and returned).
   Reject submit(const Command& c) {
     if (c.kind == CommandKind::play) return refuse_at_producer(Reject::invalid);  // use submit_play
@@ -109,13 +116,14 @@ class App {
   }
   // Producer: an explicit staged profile to play as given. The stages go straight to the main
   // loop (the tick has no use for them); the command that times them goes through the tick.
-  Reject submit_play(const Profile& stages) {
+  Reject submit_play(const Profile& stages, std::uint8_t tag = 0) {
     if (stages.empty()) return refuse_at_producer(Reject::invalid);
     if (queue_.full() || uploads_.full()) return refuse_at_producer(Reject::queue_full);
     const std::uint32_t n = ++uploads_made_;
     (void)uploads_.push(Upload{n, stages});  // cannot fail: this is the only producer
     Command c;
     c.kind = CommandKind::play;
+    c.tag = tag;
     c.upload = n;
     (void)queue_.push(c);
     return Reject::none;
@@ -237,7 +245,7 @@ class App {
       case CommandKind::play: break;
     }
     if (sched_.state_in_tick() == SchedulerState::fault) {
-      refuse_at_tick(c.kind, Reject::in_fault, now);
+      refuse_at_tick(c.kind, c.tag, Reject::in_fault, now);
       return;
     }
     if (accepted)
@@ -340,15 +348,15 @@ class App {
     count_refusal(why, PlanError{});
     return why;
   }
-  void refuse_at_tick(CommandKind k, Reject why, std::uint32_t now) {
+  void refuse_at_tick(CommandKind k, std::uint8_t tag, Reject why, std::uint32_t now) {
     count_refusal(why, PlanError{});
-    if (!tick_refusals_.push(Refusal{k, why, PlanError{}, now}))
+    if (!tick_refusals_.push(Refusal{k, tag, why, PlanError{}, now}))
       refusals_lost_.fetch_add(1, std::memory_order_relaxed);
   }
   void refuse_in_main(const PlanRequest& r, Reject why, PlanError e) {
     failed_serial_.store(r.serial, std::memory_order_relaxed);
     count_refusal(why, e);
-    if (!main_refusals_.push(Refusal{last_command_.kind, why, e, r.next.raw()}))
+    if (!main_refusals_.push(Refusal{last_command_.kind, last_command_.tag, why, e, r.next.raw()}))
       refusals_lost_.fetch_add(1, std::memory_order_relaxed);
   }
 

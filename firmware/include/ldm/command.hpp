@@ -28,6 +28,7 @@ enum class MoveProfile : std::uint8_t { optimal, single, dual, triple, quadruple
 struct Command {
   CommandKind kind = CommandKind::move;
   MoveProfile profile = MoveProfile::optimal;
+  std::uint8_t tag = 0;      // the submitter's, returned with a refusal (a CAN command number)
   PositionNm target{};       // move
   Ticks t1{}, t2{}, t3{};    // move with a paper kind
   std::uint32_t upload = 0;  // play: the number of the uploaded profile to play

@@ -22,6 +22,8 @@ enum class Fault : std::uint8_t {
   invalid_profile = 3,  // an empty profile reached the scheduler
   watchdog_reset = 4,   // the last reset came from the watchdog: the firmware had stopped
   cpu_fault = 5,        // the last reset followed a processor fault (the handler's record)
+  comm_timeout = 6,     // no valid command within the transport's watchdog timeout
+  bus_fault = 7,        // the command transport failed (CAN bus-off, an interface gone)
 };
 
 constexpr const char* to_string(Fault f) {
@@ -32,6 +34,8 @@ constexpr const char* to_string(Fault f) {
     case Fault::invalid_profile: return "invalid profile";
     case Fault::watchdog_reset: return "watchdog reset";
     case Fault::cpu_fault: return "processor fault";
+    case Fault::comm_timeout: return "command watchdog timeout";
+    case Fault::bus_fault: return "command bus failed";
   }
   return "unknown";
 }

@@ -1,0 +1,421 @@
+// A CAN node: the protocol of can_protocol.hpp in front of the App, the same on every target
+// (a board's CAN or serial-line interrupt and main loop, ldm-node's receive and main loops).
+//
+// Contexts. receive() runs where frames arrive (an interrupt, or the thread that reads the
+// socket): it queues the frame, and an Estop for this node acts there at once (App::trip). The
+// main loop's poll() does the rest: decodes and checks each frame, is the App's one command
+// producer, answers (ParamValue, Status, Error), reports every refusal the App makes as an Error
+// frame, sends the heartbeat and the periodic status, runs the command watchdog and watches the
+// port's bus state. Time is the App's tick (no other clock).
+//
+// Every frame for this node (or the broadcast) is executed or answered with an Error frame that
+// says why; a frame for another node is ignored. Nothing moves on a refused command.
+#pragma once
+
+#include <array>
+#include <atomic>
+#include <cstdint>
+
+#include "ldm/app.hpp"
+#include "ldm/can_protocol.hpp"
+#include "ldm/command.hpp"
+#include "ldm/hal/can.hpp"
+
+namespace ldm::can {
+
+// The parameters a node keeps, in the wire's units (kParams has their ranges).
+struct NodeParams {
+  std::int32_t omega_urad_s = 0;
+  std::int32_t zeta_ppm = 0;
+  std::int32_t gain_nm_per_duty = 0;
+  std::int32_t duty_limit_pct_x100 = 0;
+  std::int32_t tick_us = 0;
+  std::int32_t watchdog_ms = kDefaultWatchdogMs;
+  std::int32_t heartbeat_ms = kDefaultHeartbeatMs;
+  std::int32_t status_ms = kDefaultStatusMs;
+  std::int32_t node_id = 1;
+
+  constexpr std::int32_t* field(Param p) {
+    switch (p) {
+      case Param::omega_urad_s: return &omega_urad_s;
+      case Param::zeta_ppm: return &zeta_ppm;
+      case Param::gain_nm_per_duty: return &gain_nm_per_duty;
+      case Param::duty_limit_pct_x100: return &duty_limit_pct_x100;
+      case Param::tick_us: return &tick_us;
+      case Param::watchdog_ms: return &watchdog_ms;
+      case Param::heartbeat_ms: return &heartbeat_ms;
+      case Param::status_ms: return &status_ms;
+      case Param::node_id: return &node_id;
+      case Param::saved: break;
+    }
+    return nullptr;
+  }
+  constexpr std::int32_t get(Param p) const { return *const_cast<NodeParams*>(this)->field(p); }
+  // Every value within its range.
+  constexpr bool valid() const {
+    for (const ParamInfo& info : kParams) {
+      const std::int32_t v = get(info.id);
+      if (v < info.min || v > info.max) return false;
+    }
+    return true;
+  }
+  friend constexpr bool operator==(const NodeParams&, const NodeParams&) = default;
+};
+
+// Where SaveParams stores them: save() returns 0 on success, else a code of the store's own
+// (sent as the Error's detail).
+template <class S>
+concept ParamStore = requires(S& s, const NodeParams& p) {
+  { s.save(p) } -> std::same_as<std::uint16_t>;
+};
+// A board without storage: every save fails with code 1.
+struct NoParamStore {
+  static constexpr std::uint16_t kNotSupported = 1;
+  std::uint16_t save(const NodeParams&) { return kNotSupported; }
+};
+
+struct NodeCounters {
+  std::uint32_t received = 0;     // frames for this node or the broadcast
+  std::uint32_t ignored = 0;      // frames for other nodes
+  std::uint32_t rx_overruns = 0;  // frames lost because the receive ring was full
+  std::uint32_t errors = 0;       // Error frames queued
+  std::uint32_t tx_dropped = 0;   // frames not sent: the port and the node's own queue were full
+  std::uint32_t heartbeats = 0;
+  std::uint32_t watchdog_trips = 0;
+};
+
+template <class AppT, ParamStore Store, std::size_t RxSize = 16>
+class Node {
+ public:
+  // `params` as loaded (or the board's defaults); its node_id is this node's until the next
+  // start, as are the calibration, the limit and the tick (the App was built from them).
+  Node(AppT& app, const NodeParams& params, Store& store)
+      : app_{app}, store_{store}, params_{params}, node_{static_cast<std::uint8_t>(params.node_id)} {
+    apply_periods();
+    const std::uint32_t now = app_.status().tick;
+    last_valid_ = now;
+    next_heartbeat_ = now;
+    next_status_ = now;
+  }
+
+  std::uint8_t node_id() const { return node_; }
+  const NodeParams& params() const { return params_; }  // main loop
+  const NodeCounters& counters() const { return counters_; }
+
+  // Receive context (one): a frame off the bus. For this node or the broadcast: queued for
+  // poll(), and an Estop acts at once. Other nodes' frames are ignored.
+  void receive(const CanFrame& f) {
+    const std::uint8_t to = node_of(f.id);
+    if (f.id > CanFrame::kMaxId || (to != node_ && to != kBroadcast)) {
+      ignored_.fetch_add(1, std::memory_order_relaxed);
+      return;
+    }
+    if (command_of(f.id) == static_cast<std::uint8_t>(Cmd::estop) && !f.remote && f.len == 0)
+      app_.trip(Fault::external);
+    if (!rx_.push(f)) rx_overruns_.fetch_add(1, std::memory_order_relaxed);
+  }
+
+  // Main loop: every queued frame, then refusals, the watchdog, the bus, the heartbeat and
+  // status; frames go out through `port` (kept for the next poll when it is full).
+  template <hal::CanPort Port>
+  void poll(Port& port) {
+    CanFrame f;
+    while (rx_.pop(f)) handle(f);
+    Refusal r;
+    while (app_.next_refusal(r)) report(r);
+    const ldm::Status st = app_.status();
+    const std::uint32_t now = st.tick;
+    watch_bus(port.bus_state());
+    if (params_.watchdog_ms > 0 && st.state != AppState::fault &&
+        static_cast<std::int32_t>(now - last_valid_) >= static_cast<std::int32_t>(watchdog_ticks_)) {
+      ++counters_.watchdog_trips;
+      app_.trip(Fault::comm_timeout);
+      submit_kind(CommandKind::estop, Cmd::estop);
+      last_valid_ = now;
+    }
+    if (static_cast<std::int32_t>(now - next_heartbeat_) >= 0) {
+      next_heartbeat_ = now + heartbeat_ticks_;
+      ++counters_.heartbeats;
+      send(heartbeat(app_.status()));
+    }
+    if (status_ticks_ != 0 && static_cast<std::int32_t>(now - next_status_) >= 0) {
+      next_status_ = now + status_ticks_;
+      send(status_frame(st));
+    }
+    flush(port);
+    counters_.received = received_;
+    counters_.ignored = ignored_.load(std::memory_order_relaxed);
+    counters_.rx_overruns = rx_overruns_.load(std::memory_order_relaxed);
+  }
+
+  // The heartbeat of a status (also for a remote frame).
+  CanFrame heartbeat(const ldm::Status& st) {
+    Heartbeat hb;
+    hb.state = node_state(st.state);
+    hb.fault = static_cast<FaultCode>(st.fault);
+    hb.move_done = st.move_done;
+    hb.seq = seq_++;
+    return encode(node_, hb);
+  }
+  CanFrame status_frame(const ldm::Status& st) const {
+    Status s;
+    s.position_um = um_of(st.estimate.nm());
+    s.target_um = um_of(st.target.nm());
+    s.duty_pct_x100 =
+        static_cast<std::int16_t>(fx::div_round(std::int64_t{st.applied.q16()} * 10'000, Duty::kOne));
+    return encode(node_, s);
+  }
+
+  static constexpr NodeState node_state(AppState s) {
+    switch (s) {
+      case AppState::idle: return NodeState::safe;
+      case AppState::holding: return NodeState::idle;
+      case AppState::moving: return NodeState::moving;
+      case AppState::fault: return NodeState::fault;
+    }
+    return NodeState::fault;
+  }
+
+ private:
+  static constexpr std::int32_t um_of(std::int32_t nm) {
+    return static_cast<std::int32_t>(fx::div_round(nm, 1000));
+  }
+
+  void apply_periods() {
+    watchdog_ticks_ = ticks_of_ms(params_.watchdog_ms);
+    heartbeat_ticks_ = ticks_of_ms(params_.heartbeat_ms);
+    if (heartbeat_ticks_ == 0) heartbeat_ticks_ = 1;
+    status_ticks_ = ticks_of_ms(params_.status_ms);
+    if (params_.status_ms > 0 && status_ticks_ == 0) status_ticks_ = 1;
+  }
+  // Whole ticks nearest `ms` (ms <= 60,000: no overflow).
+  std::uint32_t ticks_of_ms(std::int32_t ms) const {
+    const std::uint32_t tick_us = app_.model().spec().tick_us;
+    return (static_cast<std::uint32_t>(ms) * 1000u + tick_us / 2) / tick_us;
+  }
+
+  void handle(const CanFrame& f) {
+    ++received_;
+    const std::uint8_t cmd = command_of(f.id);
+    const bool broadcast = node_of(f.id) == kBroadcast;
+    const Message* m = message_of(cmd);
+    if (m == nullptr || m->sender != Sender::host) {
+      if (f.remote && m != nullptr && m->remote) return answer_remote(m->cmd, broadcast);
+      return error(cmd, Reason::unknown_command, cmd);
+    }
+    if (f.remote) return error(cmd, Reason::unsupported, 0);
+    if (broadcast && !m->broadcast) return error(cmd, Reason::not_broadcast, 0);
+    switch (m->cmd) {
+      case Cmd::estop:
+        return take<Estop>(f, [&](const Estop&) { submit_kind(CommandKind::estop, Cmd::estop); });
+      case Cmd::clear_fault:
+        return take<ClearFault>(f, [&](const ClearFault&) {
+          upload_.count = 0;
+          submit_kind(CommandKind::clear_fault, Cmd::clear_fault);
+        });
+      case Cmd::stop: return take<Stop>(f, [&](const Stop&) { stop(); });
+      case Cmd::move: return take<Move>(f, [&](const Move& mv) { move(mv); });
+      case Cmd::paper_times: return take<PaperTimes>(f, [&](const PaperTimes& t) { times_ = t; });
+      case Cmd::stages: return take<Stages>(f, [&](const Stages& s) { stage(s); });
+      case Cmd::get_param: return take<GetParam>(f, [&](const GetParam& g) { get(g.param); });
+      case Cmd::set_param: return take<SetParam>(f, [&](const SetParam& s) { set(s); });
+      case Cmd::save_params: return take<SaveParams>(f, [&](const SaveParams&) { save(); });
+      default: return error(cmd, Reason::unknown_command, cmd);
+    }
+  }
+
+  // Decodes a valid frame (feeding the watchdog) and acts on it, or answers why not.
+  template <class T, class F>
+  void take(const CanFrame& f, F&& act) {
+    const Decoded<T> d = decode<T>(f);
+    if (d.reason == Reason::wrong_length) return error(T::kCmd, d.reason, f.len);
+    if (!d.ok()) return error(T::kCmd, d.reason, d.bad);
+    last_valid_ = app_.status().tick;
+    act(d.msg);
+  }
+
+  void submit_kind(CommandKind k, Cmd cmd) {
+    Command c;
+    c.kind = k;
+    c.tag = static_cast<std::uint8_t>(cmd);
+    submit(c);
+  }
+  void submit(const Command& c) {
+    const Reject r = app_.submit(c);
+    if (r != Reject::none) error(c.tag, reason_of(r, PlanError{}), 0);
+  }
+
+  // The nearest holdable position: |hold| < limit.
+  std::int32_t holdable(std::int64_t nm) const {
+    const Model& m = app_.model();
+    const std::int64_t edge = m.rest_nm(Duty::from_q16(app_.limit().q16() - 1));
+    return static_cast<std::int32_t>(nm > edge ? edge : nm < -edge ? -edge : nm);
+  }
+  void stop() {
+    Command c;
+    c.kind = CommandKind::move;
+    c.tag = static_cast<std::uint8_t>(Cmd::stop);
+    c.target = PositionNm{holdable(app_.status().estimate.nm())};
+    submit(c);
+  }
+
+  Ticks ticks_of_us(std::uint32_t us) const {
+    const std::uint32_t tick_us = app_.model().spec().tick_us;
+    return Ticks{static_cast<std::uint32_t>((std::uint64_t{us} + tick_us / 2) / tick_us)};
+  }
+
+  void move(const Move& mv) {
+    if (mv.profile == 5) return error(Cmd::move, Reason::unsupported, mv.profile);  // robust: not yet
+    Command c;
+    c.kind = CommandKind::move;
+    c.tag = static_cast<std::uint8_t>(Cmd::move);
+    c.profile = static_cast<MoveProfile>(mv.profile);
+    c.target = PositionNm{mv.target_um * 1000};
+    // The paper's kinds take their times from the last PaperTimes: each one the kind uses must
+    // be at least a tick (detail 256 + the time's index when not).
+    const std::uint32_t times[3] = {times_.t1_us, times_.t2_us, times_.t3_us};
+    Ticks* const fields[3] = {&c.t1, &c.t2, &c.t3};
+    const unsigned used = mv.profile >= 2 ? mv.profile - 1u : 0u;
+    for (unsigned i = 0; i < used; ++i) {
+      *fields[i] = ticks_of_us(times[i]);
+      if (fields[i]->count() == 0)
+        return error(Cmd::move, Reason::out_of_range, static_cast<std::uint16_t>(256 + i));
+    }
+    submit(c);
+  }
+
+  void stage(const Stages& s) {
+    if (s.index == 0) {
+      if (upload_.count != 0) error(Cmd::stages, Reason::profile_incomplete, upload_.next);  // the old one
+      upload_ = Upload{};
+      upload_.count = s.count;
+    } else if (upload_.count == 0 || s.index != upload_.next || s.count != upload_.count) {
+      const std::uint16_t expected = upload_.count == 0 ? 0 : upload_.next;
+      upload_.count = 0;
+      return error(Cmd::stages, Reason::profile_incomplete, expected);
+    }
+    const bool last = s.index + 1 == s.count;
+    const Duty duty = Duty::from_centi_pct(s.duty_pct_x100);
+    const Ticks length = last ? Ticks{0} : ticks_of_us(s.duration_us);
+    if (duty.magnitude() > app_.limit()) {
+      upload_.count = 0;
+      return error(Cmd::stages, Reason::out_of_range, 2);
+    }
+    if (!last && length.count() == 0) {
+      upload_.count = 0;
+      return error(Cmd::stages, Reason::out_of_range, 3);
+    }
+    (void)upload_.profile.push(duty, length);
+    ++upload_.next;
+    if (!last) return;
+    upload_.count = 0;
+    const Reject r = app_.submit_play(upload_.profile, static_cast<std::uint8_t>(Cmd::stages));
+    if (r != Reject::none) error(Cmd::stages, reason_of(r, PlanError{}), 0);
+  }
+
+  void get(std::uint16_t id) {
+    const ParamInfo* info = find_param(id);
+    if (info == nullptr) return error(Cmd::get_param, Reason::unknown_param, id);
+    send(encode(node_, ParamValue{id, params_.get(info->id)}));
+  }
+  void set(const SetParam& s) {
+    const ParamInfo* info = find_param(s.param);
+    if (info == nullptr) return error(Cmd::set_param, Reason::unknown_param, s.param);
+    if (s.value < info->min || s.value > info->max) return error(Cmd::set_param, Reason::out_of_range, 1);
+    *params_.field(info->id) = s.value;
+    if (info->applies_now) apply_periods();
+    send(encode(node_, ParamValue{s.param, s.value}));
+  }
+  void save() {
+    const std::uint16_t code = store_.save(params_);
+    if (code != 0) return error(Cmd::save_params, Reason::save_failed, code);
+    send(encode(node_, ParamValue{0, 0}));
+  }
+
+  void answer_remote(Cmd cmd, bool broadcast) {
+    if (broadcast) return error(static_cast<std::uint8_t>(cmd), Reason::not_broadcast, 0);
+    const ldm::Status st = app_.status();
+    send(cmd == Cmd::status ? status_frame(st) : heartbeat(st));
+  }
+
+  static constexpr Reason reason_of(Reject r, PlanError e) {
+    switch (r) {
+      case Reject::none: return Reason::none;
+      case Reject::queue_full: return Reason::busy;
+      case Reject::in_fault: return Reason::faulted;
+      case Reject::plan_failed:
+        return e == PlanError::target_not_holdable ? Reason::not_holdable : Reason::plan_failed;
+      case Reject::invalid: return Reason::profile_incomplete;
+    }
+    return Reason::plan_failed;
+  }
+  void report(const Refusal& r) {
+    error(r.tag, reason_of(r.reason, r.plan_error),
+          r.reason == Reject::plan_failed ? static_cast<std::uint16_t>(r.plan_error) : std::uint16_t{0});
+  }
+
+  void watch_bus(hal::CanBusState s) {
+    const bool failed = s == hal::CanBusState::bus_off || s == hal::CanBusState::gone;
+    if (failed && !bus_failed_) {
+      app_.trip(Fault::bus_fault);
+      submit_kind(CommandKind::estop, Cmd::estop);
+    }
+    bus_failed_ = failed;
+  }
+
+  void error(Cmd cmd, Reason why, std::uint16_t detail) {
+    error(static_cast<std::uint8_t>(cmd), why, detail);
+  }
+  void error(std::uint8_t cmd, Reason why, std::uint16_t detail) {
+    ++counters_.errors;
+    send(encode(node_, Error{cmd, why, detail}));
+  }
+
+  // The node's transmit queue, in front of the port's.
+  void send(const CanFrame& f) {
+    if (tx_count_ == tx_.size()) {
+      ++counters_.tx_dropped;
+      return;
+    }
+    tx_[(tx_head_ + tx_count_) % tx_.size()] = f;
+    ++tx_count_;
+  }
+  template <class Port>
+  void flush(Port& port) {
+    while (tx_count_ != 0 && port.try_send(tx_[tx_head_])) {
+      tx_head_ = static_cast<std::uint8_t>((tx_head_ + 1) % tx_.size());
+      --tx_count_;
+    }
+  }
+
+  struct Upload {
+    Profile profile{};
+    std::uint8_t count = 0;  // 0: none in progress
+    std::uint8_t next = 0;
+  };
+
+  AppT& app_;
+  Store& store_;
+  NodeParams params_;
+  const std::uint8_t node_;
+  std::uint32_t watchdog_ticks_ = 0, heartbeat_ticks_ = 1, status_ticks_ = 0;
+  std::uint32_t last_valid_ = 0, next_heartbeat_ = 0, next_status_ = 0;
+  std::uint8_t seq_ = 0;
+  bool bus_failed_ = false;
+  PaperTimes times_{};
+  Upload upload_{};
+  NodeCounters counters_{};
+  std::uint32_t received_ = 0;
+
+  // Receive context -> main loop.
+  SpscRing<CanFrame, RxSize> rx_;
+  std::atomic<std::uint32_t> ignored_{0};
+  std::atomic<std::uint32_t> rx_overruns_{0};
+
+  // Main loop.
+  std::array<CanFrame, 16> tx_{};
+  std::uint8_t tx_head_ = 0;
+  std::uint8_t tx_count_ = 0;
+};
+
+}  // namespace ldm::can

@@ -1,0 +1,558 @@
+// The CAN protocol (docs/can/protocol.md; docs/can/ldm.dbc describes node 1): classic CAN 2.0,
+// 11-bit identifiers `node << 5 | command` (nodes 1..63, node 0 the broadcast), little-endian
+// signals in integer units. One table, kMessages, describes every message and its signals; the
+// codec below packs and unpacks through it, and the DBC is generated from it (host/can/dbc.cpp)
+// and checked against it (tests/can/test_can_codec.cpp), so the three cannot drift apart.
+//
+// Integer-only, no heap. Typed encode/decode evaluate the table at compile time (the message is
+// a template argument), so an image carries no table and no names, only the shifts.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <span>
+
+#include "ldm/expected.hpp"
+#include "ldm/fixed.hpp"
+#include "ldm/hal/can.hpp"
+
+namespace ldm::can {
+
+using hal::CanFrame;
+
+inline constexpr std::uint8_t kProtocolVersion = 1;
+inline constexpr std::uint8_t kBroadcast = 0;  // node 0: every node takes it (estop, stop, clear)
+inline constexpr std::uint8_t kMaxNode = 63;
+
+enum class Cmd : std::uint8_t {
+  heartbeat = 0x01,    // node -> host, periodic
+  estop = 0x02,        // host -> node: bridge off at once, latched
+  error = 0x03,        // node -> host: a command refused, and why
+  move = 0x04,         // host -> node
+  paper_times = 0x05,  // host -> node: the stage times of the paper's kinds, for later moves
+  stages = 0x06,       // host -> node: one stage of an explicit profile
+  stop = 0x07,         // host -> node: to rest at the present estimate, via the planner
+  clear_fault = 0x08,  // host -> node
+  get_param = 0x09,    // host -> node, answered by param_value
+  set_param = 0x0A,    // host -> node, answered by param_value (the value now stored)
+  param_value = 0x0B,  // node -> host
+  save_params = 0x0C,  // host -> node, answered by param_value (param 0) once saved
+  status = 0x0D,       // node -> host: periodic (off by default), and once per remote frame
+};
+
+constexpr std::uint16_t frame_id(std::uint8_t node, Cmd c) {
+  return static_cast<std::uint16_t>(node << 5 | static_cast<std::uint8_t>(c));
+}
+constexpr std::uint8_t node_of(std::uint16_t id) { return static_cast<std::uint8_t>((id >> 5) & 0x3F); }
+constexpr std::uint8_t command_of(std::uint16_t id) { return static_cast<std::uint8_t>(id & 0x1F); }
+
+// Why a command was refused (Error.reason).
+enum class Reason : std::uint8_t {
+  none = 0,
+  wrong_length = 1,        // detail: the length received
+  unknown_command = 2,     // not a command a host sends (detail: the command number)
+  out_of_range = 3,        // detail: the index of the first signal out of its range
+  not_holdable = 4,        // the target needs a hold duty beyond the limit
+  busy = 5,                // the command queue was full
+  faulted = 6,             // a move while the fault latch is set: clear it first
+  plan_failed = 7,         // detail: the planner's PlanError
+  profile_incomplete = 8,  // a stage out of sequence, or a new upload over an unfinished one
+                           // (detail: the index expected); nothing of it plays
+  unknown_param = 9,       // detail: the parameter number
+  save_failed = 10,        // the parameters could not be stored (detail: the store's code)
+  not_broadcast = 11,      // a command nodes do not take from the broadcast id
+  unsupported = 12,        // valid, but not on this node (the robust profile; a remote frame
+                           // of a command)
+};
+inline constexpr std::uint8_t kReasonCount = 13;
+
+// The node's state (Heartbeat.state).
+enum class NodeState : std::uint8_t {
+  safe = 0,    // bridge off, no fault (after power-on, before the first move)
+  idle = 1,    // holding at rest on the last target (the move is done)
+  moving = 2,  // a move playing (or the driver waking for it)
+  fault = 3,   // bridge off, latched: Heartbeat.fault says why; ClearFault leaves it
+};
+
+// Heartbeat.fault: the scheduler's Fault codes (scheduler.hpp, 0..5) and the node's own.
+enum class FaultCode : std::uint8_t {
+  none = 0,
+  estop = 1,            // Fault::external
+  bridge_io = 2,        // Fault::bridge_io
+  invalid_profile = 3,  // Fault::invalid_profile
+  watchdog_reset = 4,   // Fault::watchdog_reset: the MCU's watchdog reset it
+  cpu_fault = 5,        // Fault::cpu_fault
+  watchdog = 6,         // Fault::comm_timeout: no valid frame for this node within the timeout
+  bus_off = 7,          // Fault::bus_fault: the port went bus-off or vanished
+};
+inline constexpr std::uint8_t kFaultCodeCount = 8;
+
+// Parameters (GetParam / SetParam / ParamValue.param). Periods apply at once; the rest is stored
+// and takes effect at the next start (after SaveParams, a reset or restart). Param 0 in a
+// ParamValue acknowledges SaveParams.
+enum class Param : std::uint16_t {
+  saved = 0,
+  omega_urad_s = 1,
+  zeta_ppm = 2,
+  gain_nm_per_duty = 3,
+  duty_limit_pct_x100 = 4,
+  tick_us = 5,
+  watchdog_ms = 6,  // 0: off
+  heartbeat_ms = 7,
+  status_ms = 8,  // 0: off
+  node_id = 9,
+};
+
+struct ParamInfo {
+  Param id;
+  const char* name;
+  std::int32_t min;
+  std::int32_t max;
+  bool applies_now;  // else at the next start
+  const char* unit;
+};
+
+inline constexpr std::array<ParamInfo, 9> kParams{{
+    {Param::omega_urad_s, "omega_urad_s", 5'000'000, 500'000'000, false, "urad/s"},
+    {Param::zeta_ppm, "zeta_ppm", 0, 1'500'000, false, "ppm"},
+    {Param::gain_nm_per_duty, "gain_nm_per_duty", 1'000, 1 << 29, false, "nm"},
+    {Param::duty_limit_pct_x100, "duty_limit_pct_x100", 1, 10'000, false, "0.01%"},
+    {Param::tick_us, "tick_us", 20, 1'000, false, "us"},
+    {Param::watchdog_ms, "watchdog_ms", 0, 60'000, true, "ms"},
+    {Param::heartbeat_ms, "heartbeat_ms", 10, 10'000, true, "ms"},
+    {Param::status_ms, "status_ms", 0, 10'000, true, "ms"},
+    {Param::node_id, "node_id", 1, kMaxNode, false, ""},
+}};
+
+// The periods' defaults (the calibration's, the limit and the tick come from the board).
+inline constexpr std::int32_t kDefaultHeartbeatMs = 100;
+inline constexpr std::int32_t kDefaultStatusMs = 0;
+inline constexpr std::int32_t kDefaultWatchdogMs = 0;
+
+constexpr const ParamInfo* find_param(std::uint16_t id) {
+  for (const ParamInfo& p : kParams)
+    if (static_cast<std::uint16_t>(p.id) == id) return &p;
+  return nullptr;
+}
+
+// Names of the values of an enumerated signal (the DBC's VAL_ lines, ldmctl's decoding).
+struct ValueName {
+  std::int32_t value;
+  const char* name;
+};
+
+inline constexpr std::array<ValueName, 6> kProfileNames{
+    {{0, "optimal"}, {1, "single"}, {2, "dual"}, {3, "triple"}, {4, "quadruple"}, {5, "robust"}}};
+inline constexpr std::array<ValueName, 4> kStateNames{
+    {{0, "safe"}, {1, "idle"}, {2, "moving"}, {3, "fault"}}};
+inline constexpr std::array<ValueName, kFaultCodeCount> kFaultNames{{{0, "none"},
+                                                                     {1, "estop"},
+                                                                     {2, "bridge_io"},
+                                                                     {3, "invalid_profile"},
+                                                                     {4, "watchdog_reset"},
+                                                                     {5, "cpu_fault"},
+                                                                     {6, "watchdog"},
+                                                                     {7, "bus_off"}}};
+inline constexpr std::array<ValueName, kReasonCount> kReasonNames{{{0, "none"},
+                                                                   {1, "wrong_length"},
+                                                                   {2, "unknown_command"},
+                                                                   {3, "out_of_range"},
+                                                                   {4, "not_holdable"},
+                                                                   {5, "busy"},
+                                                                   {6, "faulted"},
+                                                                   {7, "plan_failed"},
+                                                                   {8, "profile_incomplete"},
+                                                                   {9, "unknown_param"},
+                                                                   {10, "save_failed"},
+                                                                   {11, "not_broadcast"},
+                                                                   {12, "unsupported"}}};
+
+constexpr const char* name_of(std::span<const ValueName> names, std::int64_t v) {
+  for (const ValueName& n : names)
+    if (n.value == v) return n.name;
+  return nullptr;
+}
+
+// One signal: `bits` bits from bit `start` (bit 0 is byte 0's least significant; little-endian,
+// the DBC's `@1`), two's complement when signed. [min, max] is the valid range: a host-to-node
+// frame with a value outside is refused (out_of_range).
+struct Signal {
+  const char* name;
+  std::uint8_t start;
+  std::uint8_t bits;  // 1..32
+  bool is_signed;
+  std::int64_t min;
+  std::int64_t max;
+  const char* unit;
+  std::span<const ValueName> values{};  // the names of an enumerated signal (none: empty)
+};
+
+enum class Sender : std::uint8_t { host, node };
+
+inline constexpr std::size_t kMaxSignals = 4;
+
+struct Message {
+  const char* name;
+  Cmd cmd;
+  Sender sender;
+  std::uint8_t len;  // the exact data length
+  bool broadcast;    // taken from the broadcast id (node 0) too
+  bool remote;       // a remote frame with this id asks the node for it once
+  std::uint8_t signal_count;
+  std::array<Signal, kMaxSignals> signals;
+  const char* comment;
+};
+
+namespace detail {
+constexpr std::int64_t umax(unsigned bits) { return (std::int64_t{1} << bits) - 1; }
+constexpr std::int64_t smin(unsigned bits) { return -(std::int64_t{1} << (bits - 1)); }
+constexpr std::int64_t smax(unsigned bits) { return (std::int64_t{1} << (bits - 1)) - 1; }
+}  // namespace detail
+
+// |target| < 2^30 nm, the planner's range (planner.hpp).
+inline constexpr std::int64_t kMaxTargetUm = 1'073'741;
+
+// The table. Order is by command number; message_of(cmd) finds one.
+inline constexpr std::array<Message, 13> kMessages{{
+    {"Heartbeat",
+     Cmd::heartbeat,
+     Sender::node,
+     4,
+     false,
+     true,
+     4,
+     {{{"state", 0, 8, false, 0, 3, "", kStateNames},
+       {"fault", 8, 8, false, 0, kFaultCodeCount - 1, "", kFaultNames},
+       {"move_done", 16, 1, false, 0, 1, ""},
+       {"seq", 24, 8, false, 0, 255, ""}}},
+     "Every heartbeat_ms (default 100 ms): the node's state, its fault latch, whether the latest "
+     "move plays its hold, and a counter"},
+    {"Estop",
+     Cmd::estop,
+     Sender::host,
+     0,
+     true,
+     false,
+     0,
+     {},
+     "Bridge off at once, latched until ClearFault"},
+    {"Error",
+     Cmd::error,
+     Sender::node,
+     4,
+     false,
+     false,
+     3,
+     {{{"command", 0, 8, false, 0, 31, ""},
+       {"reason", 8, 8, false, 0, kReasonCount - 1, "", kReasonNames},
+       {"detail", 16, 16, false, 0, detail::umax(16), ""}}},
+     "A command refused: its command number, the reason, and a detail (see protocol.md)"},
+    {"Move",
+     Cmd::move,
+     Sender::host,
+     5,
+     false,
+     false,
+     2,
+     {{{"target_um", 0, 32, true, -kMaxTargetUm, kMaxTargetUm, "um"},
+       {"profile", 32, 8, false, 0, 5, "", kProfileNames}}},
+     "Move to rest at target_um with the profile kind (the paper's kinds use the last PaperTimes)"},
+    {"PaperTimes",
+     Cmd::paper_times,
+     Sender::host,
+     8,
+     false,
+     false,
+     3,
+     {{{"t1_us", 0, 21, false, 0, detail::umax(21), "us"},
+       {"t2_us", 21, 21, false, 0, detail::umax(21), "us"},
+       {"t3_us", 42, 21, false, 0, detail::umax(21), "us"}}},
+     "Stage times for the paper's dual, triple and quadruple kinds, used by later moves"},
+    {"Stages",
+     Cmd::stages,
+     Sender::host,
+     7,
+     false,
+     false,
+     4,
+     {{{"index", 0, 4, false, 0, 7, ""},
+       {"count", 4, 4, false, 1, 8, ""},
+       {"duty_pct_x100", 8, 16, true, -10'000, 10'000, "0.01%"},
+       {"duration_us", 24, 32, false, 0, detail::umax(32), "us"}}},
+     "One stage of an explicit profile, index 0..count-1 in order; the last holds (its duration is "
+     "ignored); the profile plays once complete"},
+    {"Stop",
+     Cmd::stop,
+     Sender::host,
+     0,
+     true,
+     false,
+     0,
+     {},
+     "Come to rest at the present estimate, via the planner"},
+    {"ClearFault",
+     Cmd::clear_fault,
+     Sender::host,
+     0,
+     true,
+     false,
+     0,
+     {},
+     "Leave the fault state (bridge stays off)"},
+    {"GetParam",
+     Cmd::get_param,
+     Sender::host,
+     2,
+     false,
+     false,
+     1,
+     {{{"param", 0, 16, false, 1, detail::umax(16), ""}}},
+     "Ask for a parameter; answered by ParamValue"},
+    {"SetParam",
+     Cmd::set_param,
+     Sender::host,
+     6,
+     false,
+     false,
+     2,
+     {{{"param", 0, 16, false, 1, detail::umax(16), ""},
+       {"value", 16, 32, true, detail::smin(32), detail::smax(32), ""}}},
+     "Set a parameter; answered by ParamValue with the value now stored"},
+    {"ParamValue",
+     Cmd::param_value,
+     Sender::node,
+     6,
+     false,
+     false,
+     2,
+     {{{"param", 0, 16, false, 0, detail::umax(16), ""},
+       {"value", 16, 32, true, detail::smin(32), detail::smax(32), ""}}},
+     "A parameter's value (param 0: the parameters were saved)"},
+    {"SaveParams",
+     Cmd::save_params,
+     Sender::host,
+     0,
+     false,
+     false,
+     0,
+     {},
+     "Store the parameters; answered by ParamValue param 0"},
+    {"Status",
+     Cmd::status,
+     Sender::node,
+     8,
+     false,
+     true,
+     3,
+     {{{"position_um", 0, 24, true, detail::smin(24), detail::smax(24), "um"},
+       {"target_um", 24, 24, true, detail::smin(24), detail::smax(24), "um"},
+       {"duty_pct_x100", 48, 16, true, -10'000, 10'000, "0.01%"}}},
+     "Every status_ms (0: off, the default), and once per remote frame: the estimate, the target, the duty"},
+}};
+
+constexpr const Message* message_of(std::uint8_t cmd) {
+  for (const Message& m : kMessages)
+    if (static_cast<std::uint8_t>(m.cmd) == cmd) return &m;
+  return nullptr;
+}
+constexpr const Message& message_of(Cmd cmd) { return *message_of(static_cast<std::uint8_t>(cmd)); }
+
+using Values = std::array<std::int64_t, kMaxSignals>;
+
+// The raw little-endian payload as one 64-bit word, and back.
+constexpr std::uint64_t payload_word(const CanFrame& f) {
+  std::uint64_t w = 0;
+  for (unsigned i = 8; i-- > 0;) w = (w << 8) | f.data[i];
+  return w;
+}
+
+// One signal's value from a payload word (sign-extended when signed).
+constexpr std::int64_t get_signal(std::uint64_t word, const Signal& s) {
+  const std::uint64_t mask = (std::uint64_t{1} << s.bits) - 1;
+  const std::uint64_t raw = fx::shr64(word, s.start) & mask;
+  if (s.is_signed && (raw >> (s.bits - 1)) != 0) return static_cast<std::int64_t>(raw | ~mask);
+  return static_cast<std::int64_t>(raw);
+}
+// Puts a value into a payload word (its low `bits` bits).
+constexpr std::uint64_t put_signal(std::uint64_t word, const Signal& s, std::int64_t v) {
+  const std::uint64_t mask = (std::uint64_t{1} << s.bits) - 1;
+  return word | fx::shl64(static_cast<std::uint64_t>(v) & mask, s.start);
+}
+
+// The frame of `m` for `node` with the values (clipped to their bits; the caller keeps them in
+// range).
+constexpr CanFrame pack(const Message& m, std::uint8_t node, const Values& v) {
+  CanFrame f;
+  f.id = frame_id(node, m.cmd);
+  f.len = m.len;
+  std::uint64_t w = 0;
+  for (unsigned i = 0; i < m.signal_count; ++i) w = put_signal(w, m.signals[i], v[i]);
+  for (unsigned i = 0; i < m.len; ++i) f.data[i] = static_cast<std::uint8_t>(w >> (8 * i));
+  return f;
+}
+
+// The values of `f` read as `m`: wrong_length unless the length is exactly m.len; out_of_range
+// (the index of the signal in `bad`) when a value lies outside its range.
+struct Unpacked {
+  Reason reason = Reason::none;
+  std::uint8_t bad = 0;
+  Values values{};
+};
+constexpr Unpacked unpack(const Message& m, const CanFrame& f) {
+  Unpacked u;
+  if (f.len != m.len) {
+    u.reason = Reason::wrong_length;
+    return u;
+  }
+  const std::uint64_t w = payload_word(f);
+  for (unsigned i = 0; i < m.signal_count; ++i) {
+    const std::int64_t v = get_signal(w, m.signals[i]);
+    u.values[i] = v;
+    if (u.reason == Reason::none && (v < m.signals[i].min || v > m.signals[i].max)) {
+      u.reason = Reason::out_of_range;
+      u.bad = static_cast<std::uint8_t>(i);
+    }
+  }
+  return u;
+}
+
+// The typed messages. Each names its command; to_values/from_values list its signals in the
+// table's order (a test checks every one round-trips through the table).
+struct Heartbeat {
+  static constexpr Cmd kCmd = Cmd::heartbeat;
+  NodeState state = NodeState::safe;
+  FaultCode fault = FaultCode::none;
+  bool move_done = false;
+  std::uint8_t seq = 0;
+  constexpr Values to_values() const {
+    return {static_cast<std::int64_t>(state), static_cast<std::int64_t>(fault), move_done ? 1 : 0, seq};
+  }
+  static constexpr Heartbeat from_values(const Values& v) {
+    return {static_cast<NodeState>(v[0]), static_cast<FaultCode>(v[1]), v[2] != 0,
+            static_cast<std::uint8_t>(v[3])};
+  }
+};
+struct Estop {
+  static constexpr Cmd kCmd = Cmd::estop;
+  constexpr Values to_values() const { return {}; }
+  static constexpr Estop from_values(const Values&) { return {}; }
+};
+struct Error {
+  static constexpr Cmd kCmd = Cmd::error;
+  std::uint8_t command = 0;
+  Reason reason = Reason::none;
+  std::uint16_t detail = 0;
+  constexpr Values to_values() const { return {command, static_cast<std::int64_t>(reason), detail}; }
+  static constexpr Error from_values(const Values& v) {
+    return {static_cast<std::uint8_t>(v[0]), static_cast<Reason>(v[1]), static_cast<std::uint16_t>(v[2])};
+  }
+};
+struct Move {
+  static constexpr Cmd kCmd = Cmd::move;
+  std::int32_t target_um = 0;
+  std::uint8_t profile = 0;  // kProfileNames
+  constexpr Values to_values() const { return {target_um, profile}; }
+  static constexpr Move from_values(const Values& v) {
+    return {static_cast<std::int32_t>(v[0]), static_cast<std::uint8_t>(v[1])};
+  }
+};
+struct PaperTimes {
+  static constexpr Cmd kCmd = Cmd::paper_times;
+  std::uint32_t t1_us = 0, t2_us = 0, t3_us = 0;
+  constexpr Values to_values() const { return {t1_us, t2_us, t3_us}; }
+  static constexpr PaperTimes from_values(const Values& v) {
+    return {static_cast<std::uint32_t>(v[0]), static_cast<std::uint32_t>(v[1]),
+            static_cast<std::uint32_t>(v[2])};
+  }
+};
+struct Stages {
+  static constexpr Cmd kCmd = Cmd::stages;
+  std::uint8_t index = 0;
+  std::uint8_t count = 1;
+  std::int16_t duty_pct_x100 = 0;
+  std::uint32_t duration_us = 0;
+  constexpr Values to_values() const { return {index, count, duty_pct_x100, duration_us}; }
+  static constexpr Stages from_values(const Values& v) {
+    return {static_cast<std::uint8_t>(v[0]), static_cast<std::uint8_t>(v[1]), static_cast<std::int16_t>(v[2]),
+            static_cast<std::uint32_t>(v[3])};
+  }
+};
+struct Stop {
+  static constexpr Cmd kCmd = Cmd::stop;
+  constexpr Values to_values() const { return {}; }
+  static constexpr Stop from_values(const Values&) { return {}; }
+};
+struct ClearFault {
+  static constexpr Cmd kCmd = Cmd::clear_fault;
+  constexpr Values to_values() const { return {}; }
+  static constexpr ClearFault from_values(const Values&) { return {}; }
+};
+struct GetParam {
+  static constexpr Cmd kCmd = Cmd::get_param;
+  std::uint16_t param = 0;
+  constexpr Values to_values() const { return {param}; }
+  static constexpr GetParam from_values(const Values& v) { return {static_cast<std::uint16_t>(v[0])}; }
+};
+struct SetParam {
+  static constexpr Cmd kCmd = Cmd::set_param;
+  std::uint16_t param = 0;
+  std::int32_t value = 0;
+  constexpr Values to_values() const { return {param, value}; }
+  static constexpr SetParam from_values(const Values& v) {
+    return {static_cast<std::uint16_t>(v[0]), static_cast<std::int32_t>(v[1])};
+  }
+};
+struct ParamValue {
+  static constexpr Cmd kCmd = Cmd::param_value;
+  std::uint16_t param = 0;
+  std::int32_t value = 0;
+  constexpr Values to_values() const { return {param, value}; }
+  static constexpr ParamValue from_values(const Values& v) {
+    return {static_cast<std::uint16_t>(v[0]), static_cast<std::int32_t>(v[1])};
+  }
+};
+struct SaveParams {
+  static constexpr Cmd kCmd = Cmd::save_params;
+  constexpr Values to_values() const { return {}; }
+  static constexpr SaveParams from_values(const Values&) { return {}; }
+};
+struct Status {
+  static constexpr Cmd kCmd = Cmd::status;
+  std::int32_t position_um = 0;  // saturated to 24 bits (|x| < 2^30 nm fits)
+  std::int32_t target_um = 0;
+  std::int16_t duty_pct_x100 = 0;
+  constexpr Values to_values() const { return {position_um, target_um, duty_pct_x100}; }
+  static constexpr Status from_values(const Values& v) {
+    return {static_cast<std::int32_t>(v[0]), static_cast<std::int32_t>(v[1]),
+            static_cast<std::int16_t>(v[2])};
+  }
+};
+
+// The frame of a typed message for `node`.
+template <class T>
+constexpr CanFrame encode(std::uint8_t node, const T& msg) {
+  constexpr const Message& m = message_of(T::kCmd);
+  return pack(m, node, msg.to_values());
+}
+
+// A typed message from a frame whose command is T's (the caller dispatched on command_of()):
+// wrong_length or out_of_range (with the signal's index) when it is not a valid one.
+template <class T>
+struct Decoded {
+  Reason reason = Reason::none;
+  std::uint8_t bad = 0;
+  T msg{};
+  constexpr bool ok() const { return reason == Reason::none; }
+};
+template <class T>
+constexpr Decoded<T> decode(const CanFrame& f) {
+  constexpr const Message& m = message_of(T::kCmd);
+  const Unpacked u = unpack(m, f);
+  Decoded<T> d;
+  d.reason = u.reason;
+  d.bad = u.bad;
+  if (u.reason == Reason::none) d.msg = T::from_values(u.values);
+  return d;
+}
+
+}  // namespace ldm::can

@@ -1,0 +1,376 @@
+// The CAN node (can_node.hpp) in front of the real application, on the fake bridge and the
+// exact host plant: every command of the protocol, its answer, and the Error frame with its
+// reason for every bad one (nothing moves then); the heartbeat and status periods; the command
+// watchdog; the bus going off.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <deque>
+#include <memory>
+#include <vector>
+
+#include "ldm/app.hpp"
+#include "ldm/can_node.hpp"
+#include "ldm/hal/fake_bridge.hpp"
+#include "ldm/hal/lock.hpp"
+#include "ldm/host/plant.hpp"
+
+namespace {
+
+using namespace ldm;
+using namespace ldm::can;
+
+constexpr double kGain = 0.010 / 0.15;  // m per full duty
+constexpr std::uint8_t kNode = 5;
+
+struct Dog {
+  void start() noexcept {}
+  void feed() noexcept {}
+};
+using TestApp = App<hal::FakeBridge, Dog, hal::SpinLock>;
+
+// A port that records what the node sends; it can be made full or bus-off.
+struct Port {
+  std::vector<CanFrame> sent;
+  bool full = false;
+  hal::CanBusState state = hal::CanBusState::active;
+  bool try_send(const CanFrame& f) {
+    if (full) return false;
+    sent.push_back(f);
+    return true;
+  }
+  bool try_receive(CanFrame&) { return false; }
+  hal::CanBusState bus_state() const { return state; }
+};
+static_assert(hal::CanPort<Port>);
+
+struct Store {
+  std::uint16_t code = 0;
+  int saves = 0;
+  NodeParams saved{};
+  std::uint16_t save(const NodeParams& p) {
+    ++saves;
+    if (code == 0) saved = p;
+    return code;
+  }
+};
+
+NodeParams params_for(std::uint8_t node) {
+  NodeParams p;
+  p.omega_urad_s = 50'000'000;
+  p.zeta_ppm = 300'000;
+  p.gain_nm_per_duty = 66'666'667;
+  p.duty_limit_pct_x100 = 6000;
+  p.tick_us = 100;
+  p.node_id = node;
+  return p;
+}
+
+struct Rig {
+  NodeParams params = params_for(kNode);
+  Model model = make_model(ModelSpec{50'000'000, 300'000, 66'666'667, 100}).value();
+  hal::FakeClock clock;
+  hal::FakeBridge bridge{clock, 65536};
+  hal::SpinLock lock;
+  Dog dog;
+  TestApp app{bridge, dog, lock, model, AppConfig{Duty::from_centi_pct(6000), Ticks{4}, Ticks{0}}};
+  Store store;
+  Node<TestApp, Store> node{app, params, store};
+  Port port;
+  std::unique_ptr<host::Plant> plant = host::make_ideal_plant(host::plant_from_dynamics(50.0, 0.3, kGain));
+
+  Rig() {
+    plant->reset({});
+    app.start();
+  }
+  void tick(int n = 1) {
+    for (int i = 0; i < n; ++i) {
+      app.on_tick();
+      app.poll();
+      node.poll(port);
+      plant->advance(100e-6, bridge.applied_duty());
+      clock.advance();
+    }
+  }
+  template <class T>
+  void send(const T& msg, std::uint8_t to = kNode) {
+    node.receive(encode(to, msg));
+  }
+  void raw(std::uint16_t id, std::initializer_list<std::uint8_t> bytes, bool remote = false) {
+    CanFrame f;
+    f.id = id;
+    f.remote = remote;
+    f.len = static_cast<std::uint8_t>(bytes.size());
+    std::size_t i = 0;
+    for (std::uint8_t b : bytes) f.data[i++] = b;
+    node.receive(f);
+  }
+  // The frames of one command sent since the last call, decoded.
+  template <class T>
+  std::vector<T> take() {
+    std::vector<T> out;
+    std::vector<CanFrame> rest;
+    for (const CanFrame& f : port.sent) {
+      if (f.id == frame_id(kNode, T::kCmd)) {
+        const Decoded<T> d = decode<T>(f);
+        EXPECT_TRUE(d.ok()) << "the node sent a frame its own codec refuses";
+        out.push_back(d.msg);
+      } else {
+        rest.push_back(f);
+      }
+    }
+    port.sent = rest;
+    return out;
+  }
+  Error only_error() {
+    const auto errors = take<Error>();
+    EXPECT_EQ(errors.size(), 1u);
+    return errors.empty() ? Error{} : errors.front();
+  }
+  double x_mm() const { return plant->state().x_m * 1e3; }
+};
+
+TEST(CanNode, MoveGoesToTheTargetAndTheHeartbeatSaysDone) {
+  Rig r;
+  r.tick(2);
+  auto hb = r.take<Heartbeat>();
+  ASSERT_FALSE(hb.empty());
+  EXPECT_EQ(hb.back().state, NodeState::safe);
+  r.send(Move{5000, 0});
+  r.tick(3000);  // 0.3 s
+  EXPECT_NEAR(r.x_mm(), 5.0, 0.002);
+  EXPECT_TRUE(r.take<Error>().empty());
+  hb = r.take<Heartbeat>();
+  ASSERT_GE(hb.size(), 2u);
+  EXPECT_EQ(hb.back().state, NodeState::idle);
+  EXPECT_TRUE(hb.back().move_done);
+  EXPECT_EQ(static_cast<std::uint8_t>(hb.back().seq - hb.front().seq), hb.size() - 1);  // counts on
+}
+
+TEST(CanNode, HeartbeatAndStatusComeAtTheirPeriods) {
+  Rig r;
+  r.send(SetParam{static_cast<std::uint16_t>(Param::status_ms), 20});
+  r.tick(1);
+  const auto ack = r.take<ParamValue>();
+  ASSERT_EQ(ack.size(), 1u);
+  EXPECT_EQ(ack[0].value, 20);
+  r.take<Heartbeat>();
+  r.take<can::Status>();
+  r.tick(10'000);  // one second of 100 us ticks
+  const auto hb = r.take<Heartbeat>();
+  const auto st = r.take<can::Status>();
+  std::printf("figure can_node_heartbeats_per_s %zu frames (limit 10)\n", hb.size());
+  std::printf("figure can_node_status_per_s %zu frames (limit 50)\n", st.size());
+  EXPECT_EQ(hb.size(), 10u);
+  EXPECT_EQ(st.size(), 50u);
+}
+
+TEST(CanNode, StatusAnswersARemoteFrameOnce) {
+  Rig r;
+  r.send(Move{-3000, 0});
+  r.tick(3000);
+  r.port.sent.clear();
+  r.raw(frame_id(kNode, Cmd::status), {}, true);
+  r.tick(1);
+  const auto st = r.take<can::Status>();
+  ASSERT_EQ(st.size(), 1u);
+  EXPECT_NEAR(st[0].position_um, -3000, 2);
+  EXPECT_EQ(st[0].target_um, -3000);
+  EXPECT_NEAR(st[0].duty_pct_x100, -450, 1);  // 3 mm of 66.7 mm per full duty
+  EXPECT_TRUE(r.take<Error>().empty());
+}
+
+TEST(CanNode, StopComesToRestNearThePresentEstimate) {
+  Rig r;
+  r.send(Move{8000, 0});
+  r.tick(40);  // under way
+  const double x_at_stop = r.x_mm();
+  r.send(Stop{});
+  r.tick(3000);
+  EXPECT_TRUE(r.take<Error>().empty());
+  EXPECT_GT(r.x_mm(), 0.0);
+  EXPECT_LT(std::fabs(r.x_mm() - x_at_stop), 0.5);  // near where the stop came, not at 8 mm
+  EXPECT_LT(std::fabs(r.plant->state().v_mps), 1e-4);
+}
+
+TEST(CanNode, EstopActsInTheReceiveContextAndLatchesUntilClear) {
+  Rig r;
+  r.send(Move{5000, 0});
+  r.tick(50);
+  ASSERT_NE(r.bridge.applied_duty(), 0.0);
+  r.send(Estop{});
+  EXPECT_EQ(r.bridge.applied_duty(), 0.0) << "the bridge is off before the main loop runs";
+  r.tick(2);
+  r.send(Move{1000, 0});
+  r.tick(5);
+  const Error e = r.only_error();
+  EXPECT_EQ(e.command, static_cast<std::uint8_t>(Cmd::move));
+  EXPECT_EQ(e.reason, Reason::faulted);
+  auto hb = r.take<Heartbeat>();
+  r.tick(1000);
+  hb = r.take<Heartbeat>();
+  ASSERT_FALSE(hb.empty());
+  EXPECT_EQ(hb.back().state, NodeState::fault);
+  EXPECT_EQ(hb.back().fault, FaultCode::estop);
+  r.send(ClearFault{});
+  r.send(Move{1000, 0});
+  r.tick(4000);
+  EXPECT_TRUE(r.take<Error>().empty());
+  EXPECT_NEAR(r.x_mm(), 1.0, 0.002);
+}
+
+TEST(CanNode, BroadcastEstopStopsEveryNodeButBroadcastMovesAreRefused) {
+  Rig r;
+  r.send(Move{5000, 0});
+  r.tick(50);
+  r.send(Move{1000, 0}, kBroadcast);
+  r.tick(1);
+  const Error e = r.only_error();
+  EXPECT_EQ(e.reason, Reason::not_broadcast);
+  r.send(Estop{}, kBroadcast);
+  EXPECT_EQ(r.bridge.applied_duty(), 0.0);
+}
+
+TEST(CanNode, StagesPlayOnceCompleteAndNeverWhenIncomplete) {
+  Rig r;
+  // Incomplete: 0 of 3, then 2 of 3 (1 is missing): refused, nothing plays.
+  r.send(Stages{0, 3, 6000, 2000});
+  r.send(Stages{2, 3, 750, 0});
+  r.tick(500);
+  Error e = r.only_error();
+  EXPECT_EQ(e.reason, Reason::profile_incomplete);
+  EXPECT_EQ(e.detail, 1);
+  EXPECT_EQ(r.x_mm(), 0.0);
+  // Complete: plays, and holds at the last stage's duty.
+  r.send(Stages{0, 3, 6000, 2000});
+  r.send(Stages{1, 3, -6000, 1000});
+  r.send(Stages{2, 3, 750, 0});
+  r.tick(6000);
+  EXPECT_TRUE(r.take<Error>().empty());
+  EXPECT_NEAR(r.x_mm(), kGain * 0.075 * 1e3, 0.002);
+}
+
+TEST(CanNode, BadFramesGetTheirReasonAndNothingMoves) {
+  Rig r;
+  struct Case {
+    CanFrame frame;
+    Reason reason;
+    std::uint8_t command;
+  };
+  std::vector<Case> cases;
+  CanFrame f = encode(kNode, Move{5000, 0});
+  f.len = 4;
+  cases.push_back({f, Reason::wrong_length, static_cast<std::uint8_t>(Cmd::move)});
+  cases.push_back(
+      {encode(kNode, Move{2'000'000, 0}), Reason::out_of_range, static_cast<std::uint8_t>(Cmd::move)});
+  cases.push_back({encode(kNode, Move{5000, 9}), Reason::out_of_range, static_cast<std::uint8_t>(Cmd::move)});
+  cases.push_back({encode(kNode, Move{5000, 5}), Reason::unsupported, static_cast<std::uint8_t>(Cmd::move)});
+  cases.push_back(
+      {encode(kNode, Move{60'000, 0}), Reason::not_holdable, static_cast<std::uint8_t>(Cmd::move)});
+  cases.push_back({encode(kNode, Move{5000, 2}), Reason::out_of_range, static_cast<std::uint8_t>(Cmd::move)});
+  CanFrame unknown;
+  unknown.id = frame_id(kNode, static_cast<Cmd>(0x1F));
+  cases.push_back({unknown, Reason::unknown_command, 0x1F});
+  cases.push_back(
+      {encode(kNode, Heartbeat{}), Reason::unknown_command, static_cast<std::uint8_t>(Cmd::heartbeat)});
+  cases.push_back(
+      {encode(kNode, GetParam{77}), Reason::unknown_param, static_cast<std::uint8_t>(Cmd::get_param)});
+  cases.push_back({encode(kNode, SetParam{static_cast<std::uint16_t>(Param::heartbeat_ms), 5}),
+                   Reason::out_of_range, static_cast<std::uint8_t>(Cmd::set_param)});
+  cases.push_back({encode(kNode, Stages{1, 2, 0, 0}), Reason::profile_incomplete,
+                   static_cast<std::uint8_t>(Cmd::stages)});
+  cases.push_back({encode(kNode, Stages{0, 2, 9000, 1000}), Reason::out_of_range,
+                   static_cast<std::uint8_t>(Cmd::stages)});
+  CanFrame remote_move = encode(kNode, Move{});
+  remote_move.remote = true;
+  cases.push_back({remote_move, Reason::unsupported, static_cast<std::uint8_t>(Cmd::move)});
+  r.tick(1);
+  for (const Case& c : cases) {
+    r.port.sent.clear();
+    r.node.receive(c.frame);
+    r.tick(20);
+    const Error e = r.only_error();
+    EXPECT_EQ(e.reason, c.reason) << "frame id " << c.frame.id;
+    EXPECT_EQ(e.command, c.command) << "frame id " << c.frame.id;
+  }
+  // A frame for another node: ignored, no answer.
+  r.port.sent.clear();
+  r.send(Move{5000, 0}, kNode + 1);
+  r.tick(200);
+  EXPECT_TRUE(r.take<Error>().empty());
+  EXPECT_EQ(r.node.counters().ignored, 1u);
+  r.tick(2000);
+  EXPECT_EQ(r.x_mm(), 0.0) << "a refused command moved the coil";
+  EXPECT_EQ(r.bridge.applied_duty(), 0.0);
+}
+
+TEST(CanNode, ParametersSetGetAndSave) {
+  Rig r;
+  r.send(GetParam{static_cast<std::uint16_t>(Param::node_id)});
+  r.send(SetParam{static_cast<std::uint16_t>(Param::omega_urad_s), 60'000'000});
+  r.send(SaveParams{});
+  r.tick(1);
+  const auto v = r.take<ParamValue>();
+  ASSERT_EQ(v.size(), 3u);
+  EXPECT_EQ(v[0].param, static_cast<std::uint16_t>(Param::node_id));
+  EXPECT_EQ(v[0].value, kNode);
+  EXPECT_EQ(v[1].value, 60'000'000);
+  EXPECT_EQ(v[2].param, 0);  // saved
+  EXPECT_EQ(r.store.saved.omega_urad_s, 60'000'000);
+  r.store.code = 7;
+  r.send(SaveParams{});
+  r.tick(1);
+  const Error e = r.only_error();
+  EXPECT_EQ(e.reason, Reason::save_failed);
+  EXPECT_EQ(e.detail, 7);
+}
+
+TEST(CanNode, WatchdogPutsASilentNodeInItsSafeStateWithinTheTimeout) {
+  Rig r;
+  r.send(SetParam{static_cast<std::uint16_t>(Param::watchdog_ms), 50});
+  r.send(Move{5000, 0});
+  r.tick(1);
+  int ticks = 1;
+  while (r.app.status().state != AppState::fault && ticks < 2000) {
+    r.tick(1);
+    ++ticks;
+  }
+  std::printf("figure can_node_watchdog_trip %d ticks (limit 501)\n", ticks);
+  EXPECT_LE(ticks, 501);  // 50 ms of 100 us ticks, plus one
+  EXPECT_GE(ticks, 500);
+  EXPECT_EQ(r.app.status().fault, Fault::comm_timeout);
+  EXPECT_EQ(r.bridge.applied_duty(), 0.0);
+  r.tick(1000);
+  const auto hb = r.take<Heartbeat>();
+  ASSERT_FALSE(hb.empty());
+  EXPECT_EQ(hb.back().fault, FaultCode::watchdog);
+}
+
+TEST(CanNode, BusOffTripsTheNodeAndSaysWhy) {
+  Rig r;
+  r.send(Move{5000, 0});
+  r.tick(50);
+  r.port.state = hal::CanBusState::bus_off;
+  r.tick(1);
+  EXPECT_EQ(r.bridge.applied_duty(), 0.0);
+  EXPECT_EQ(r.app.status().fault, Fault::bus_fault);
+  r.port.state = hal::CanBusState::active;  // recovered (bxCAN's ABOM): the heartbeat tells
+  r.tick(1000);
+  const auto hb = r.take<Heartbeat>();
+  ASSERT_FALSE(hb.empty());
+  EXPECT_EQ(hb.back().fault, FaultCode::bus_off);
+}
+
+TEST(CanNode, AFullPortLosesNothingTheNodeCanKeep) {
+  Rig r;
+  r.port.full = true;
+  for (int i = 0; i < 5; ++i) r.send(GetParam{static_cast<std::uint16_t>(Param::tick_us)});
+  r.tick(3);
+  EXPECT_TRUE(r.port.sent.empty());
+  r.port.full = false;
+  r.tick(1);
+  EXPECT_EQ(r.take<ParamValue>().size(), 5u);
+  EXPECT_EQ(r.node.counters().tx_dropped, 0u);
+}
+
+}  // namespace
