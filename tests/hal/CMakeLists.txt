@@ -1,5 +1,6 @@
 # Host tests of the STM32 register backends and of the boards' start-cause decode. The backends
-# are templates over their timer and pins, so recording fakes that model the compare preload
+# are templates over their timer and pins (the bxCAN driver over its register block), so
+# recording fakes that model the compare preload (the controller's modes, FIFO and mailboxes)
 # stand in for the registers; the decode is a pure function.
 set(LDM_STM32_INCLUDE ${PROJECT_SOURCE_DIR}/hal/stm32/include)
 
@@ -8,3 +9,6 @@ target_include_directories(test_stm32_bridges PRIVATE ${LDM_STM32_INCLUDE})
 
 ldm_add_test(test_start_cause SOURCES test_start_cause.cpp LIBS ldm_firmware ldm_hal)
 target_include_directories(test_start_cause PRIVATE ${LDM_STM32_INCLUDE} ${PROJECT_SOURCE_DIR}/boards/common)
+
+ldm_add_test(test_bxcan SOURCES test_bxcan.cpp LIBS ldm_hal)
+target_include_directories(test_bxcan PRIVATE ${LDM_STM32_INCLUDE})
