@@ -9,6 +9,8 @@ packages=(
   libcli11-dev libtomlplusplus-dev nlohmann-json3-dev
   python3 python3-matplotlib python3-numpy
   gcc-arm-none-eabi libnewlib-arm-none-eabi libstdc++-arm-none-eabi-newlib qemu-system-arm
+  user-mode-linux kmod iproute2 can-utils python3-can
+  clang libclang-rt-14-dev
 )
 
 missing=()

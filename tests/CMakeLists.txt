@@ -19,6 +19,11 @@ add_subdirectory(firmware)
 add_subdirectory(host)
 add_subdirectory(sim)
 add_subdirectory(hal)
+# The kernel CAN stack tests run inside user-mode Linux, where an ASan build cannot map its shadow
+# memory: they run in the release build only.
+if(NOT LDM_SANITIZE)
+  add_subdirectory(can)
+endif()
 
 # Who may include whom: the layering of firmware/ and hal/ (a script over the sources).
 add_test(NAME layers COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${PROJECT_SOURCE_DIR} -P
