@@ -16,3 +16,10 @@ if(CMAKE_CROSSCOMPILING)
   add_library(ldm_hal_cortexm INTERFACE)
   target_include_directories(ldm_hal_cortexm INTERFACE ${CMAKE_CURRENT_SOURCE_DIR}/cortexm/include)
 endif()
+
+if(NOT CMAKE_CROSSCOMPILING)
+  # SocketCAN (Linux): a raw CAN socket as a hal::CanPort. Its header has no Linux header in it.
+  add_library(ldm_hal_linux STATIC linux/src/socketcan.cpp)
+  target_include_directories(ldm_hal_linux PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/linux/include)
+  target_link_libraries(ldm_hal_linux PUBLIC ldm_hal)
+endif()

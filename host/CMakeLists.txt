@@ -2,3 +2,4 @@
 add_subdirectory(plant)
 add_subdirectory(analysis)
 add_subdirectory(sim)
+add_subdirectory(node)

@@ -7,13 +7,17 @@ add_library(ldm_sim STATIC src/runner.cpp)
 target_include_directories(ldm_sim PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(ldm_sim PUBLIC ldm_firmware ldm_hal_fake ldm_plant ldm_analysis)
 
+# The plant file reader (TOML), for ldm-sim and ldm-node.
+add_library(ldm_plant_file STATIC src/plant_file.cpp)
+target_include_directories(ldm_plant_file PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src)
+target_link_libraries(ldm_plant_file PUBLIC ldm_plant PRIVATE tomlplusplus::tomlplusplus)
+
 add_executable(ldm-sim
   src/main.cpp
   src/options.cpp
-  src/plant_file.cpp
   src/output.cpp
   src/paper.cpp)
-target_link_libraries(ldm-sim PRIVATE ldm_sim CLI11::CLI11 tomlplusplus::tomlplusplus
+target_link_libraries(ldm-sim PRIVATE ldm_sim ldm_plant_file CLI11::CLI11 tomlplusplus::tomlplusplus
                       nlohmann_json::nlohmann_json)
 # The plot script is found next to the binary (copied there below) or, failing that, at its
 # source path as this build saw it.

@@ -10,3 +10,10 @@ add_test(NAME can_kernel_stack
          COMMAND ${LDM_UML_RUN} --vcan 1 --timeout 120 --
                  ${CMAKE_CURRENT_SOURCE_DIR}/test_kernel_stack.sh)
 set_tests_properties(can_kernel_stack PROPERTIES TIMEOUT 150 LABELS can)
+
+# ldm-node on vcan0: a Move to 5 mm (--state-out), heartbeats, SaveParams, refusals and the kernel
+# filters, error passive and bus-off, --duration-s, the interface deleted.
+add_test(NAME can_node_vcan
+         COMMAND ${LDM_UML_RUN} --vcan 1 --timeout 150 --
+                 ${CMAKE_CURRENT_SOURCE_DIR}/test_node_vcan.sh $<TARGET_FILE:ldm-node>)
+set_tests_properties(can_node_vcan PROPERTIES TIMEOUT 180 LABELS can)

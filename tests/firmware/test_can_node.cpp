@@ -361,16 +361,35 @@ TEST(CanNode, BusOffTripsTheNodeAndSaysWhy) {
   EXPECT_EQ(hb.back().fault, FaultCode::bus_off);
 }
 
-TEST(CanNode, AFullPortLosesNothingTheNodeCanKeep) {
+// Answers wait for a full port (seconds of heartbeats do not crowd them out: one heartbeat
+// waits, the newest); a burst as large as the receive ring is answered whole.
+TEST(CanNode, AFullPortLosesNoAnswerAndKeepsOneHeartbeat) {
   Rig r;
   r.port.full = true;
   for (int i = 0; i < 5; ++i) r.send(GetParam{static_cast<std::uint16_t>(Param::tick_us)});
-  r.tick(3);
+  r.tick(20'000);  // two seconds: twenty heartbeats due
   EXPECT_TRUE(r.port.sent.empty());
   r.port.full = false;
   r.tick(1);
   EXPECT_EQ(r.take<ParamValue>().size(), 5u);
+  EXPECT_EQ(r.take<Heartbeat>().size(), 1u);
   EXPECT_EQ(r.node.counters().tx_dropped, 0u);
+  for (int i = 0; i < 15; ++i) r.send(GetParam{static_cast<std::uint16_t>(Param::node_id)});  // the ring holds 15
+  r.tick(1);
+  EXPECT_EQ(r.take<ParamValue>().size(), 15u);
+  EXPECT_EQ(r.node.counters().rx_overruns, 0u);
+  EXPECT_EQ(r.node.counters().tx_dropped, 0u);
+}
+
+// A new period counts from when it is set, not from the old deadline.
+TEST(CanNode, AChangedPeriodTakesEffectAtOnce) {
+  Rig r;
+  r.send(SetParam{static_cast<std::uint16_t>(Param::heartbeat_ms), 10'000});
+  r.tick(2);
+  r.take<Heartbeat>();
+  r.send(SetParam{static_cast<std::uint16_t>(Param::heartbeat_ms), 10});
+  r.tick(101);
+  EXPECT_EQ(r.take<Heartbeat>().size(), 1u);
 }
 
 }  // namespace

@@ -1,7 +1,7 @@
 # Who may include whom (README, Design): fails on any include of ours that climbs a layer.
 #   firmware/units/ (ldm_units, the leaf): only itself.
 #   hal/include/ (the capability concepts): the leaf and itself.
-#   hal/<backend>/: the leaf, the concepts, itself (never the core).
+#   hal/<backend>/ (stm32, cortexm, fake, linux): the leaf, the concepts, itself (never the core).
 #   firmware/include/ (the core): the leaf, the concepts (ldm/hal/*.hpp at the top level only),
 #   itself; never a backend, never host/.
 # cmake -DSOURCE_DIR=<repo> -P check_layers.cmake
@@ -13,6 +13,7 @@ set(rules
   "hal/stm32/include|^(${leaf}|${concepts}|ldm/hal/stm32/[a-z0-9_]+\\.hpp)$"
   "hal/cortexm/include|^(${leaf}|${concepts}|ldm/hal/cortexm/[a-z0-9_]+\\.hpp)$"
   "hal/fake/include|^(${leaf}|${concepts})$"
+  "hal/linux|^(${leaf}|${concepts}|ldm/hal/linux/[a-z0-9_]+\\.hpp)$"
   "firmware/include|^(${leaf}|${concepts}|ldm/[a-z_]+\\.hpp)$")
 set(problems "")
 set(files_checked 0)

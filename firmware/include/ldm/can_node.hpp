@@ -50,7 +50,10 @@ struct NodeParams {
     }
     return nullptr;
   }
-  constexpr std::int32_t get(Param p) const { return *const_cast<NodeParams*>(this)->field(p); }
+  constexpr std::int32_t get(Param p) const {
+    const std::int32_t* v = const_cast<NodeParams*>(this)->field(p);
+    return v == nullptr ? 0 : *v;
+  }
   // Every value within its range.
   constexpr bool valid() const {
     for (const ParamInfo& info : kParams) {
@@ -84,18 +87,29 @@ struct NodeCounters {
   std::uint32_t watchdog_trips = 0;
 };
 
+// The heartbeat's fault codes are the scheduler's, and the node's two after them.
+static_assert(static_cast<int>(FaultCode::estop) == static_cast<int>(Fault::external) &&
+              static_cast<int>(FaultCode::cpu_fault) == static_cast<int>(Fault::cpu_fault) &&
+              static_cast<int>(FaultCode::watchdog) == static_cast<int>(Fault::comm_timeout) &&
+              static_cast<int>(FaultCode::bus_off) == static_cast<int>(Fault::bus_fault));
+
+// RxSize: the receive ring (it holds RxSize - 1 frames between two polls).
 template <class AppT, ParamStore Store, std::size_t RxSize = 16>
 class Node {
  public:
-  // `params` as loaded (or the board's defaults); its node_id is this node's until the next
-  // start, as are the calibration, the limit and the tick (the App was built from them).
+  // `params` as loaded (or the board's defaults), valid() (the caller checks a loaded file); its
+  // node_id is this node's until the next start, as are the calibration, the limit and the tick
+  // (the App was built from them). A node id outside 1..63 is taken as 63 (never the broadcast).
   Node(AppT& app, const NodeParams& params, Store& store)
-      : app_{app}, store_{store}, params_{params}, node_{static_cast<std::uint8_t>(params.node_id)} {
-    apply_periods();
+      : app_{app},
+        store_{store},
+        params_{params},
+        node_{static_cast<std::uint8_t>(params.node_id >= 1 && params.node_id <= kMaxNode ? params.node_id
+                                                                                          : kMaxNode)} {
     const std::uint32_t now = app_.status().tick;
     last_valid_ = now;
+    apply_periods(now);
     next_heartbeat_ = now;
-    next_status_ = now;
   }
 
   std::uint8_t node_id() const { return node_; }
@@ -120,7 +134,10 @@ class Node {
   template <hal::CanPort Port>
   void poll(Port& port) {
     CanFrame f;
-    while (rx_.pop(f)) handle(f);
+    while (rx_.pop(f)) {
+      handle(f);
+      flush(port);  // answers go out as they come, so a burst needs no more room than the port's
+    }
     Refusal r;
     while (app_.next_refusal(r)) report(r);
     const ldm::Status st = app_.status();
@@ -133,16 +150,20 @@ class Node {
       submit_kind(CommandKind::estop, Cmd::estop);
       last_valid_ = now;
     }
-    if (static_cast<std::int32_t>(now - next_heartbeat_) >= 0) {
-      next_heartbeat_ = now + heartbeat_ticks_;
+    // The periodic frames: on their deadlines (no drift), at most one of each waiting for the
+    // port (a newer one replaces it), sent after the answers.
+    if (due(now, next_heartbeat_, heartbeat_ticks_)) {
       ++counters_.heartbeats;
-      send(heartbeat(app_.status()));
+      heartbeat_ = heartbeat(app_.status());
+      heartbeat_waiting_ = true;
     }
-    if (status_ticks_ != 0 && static_cast<std::int32_t>(now - next_status_) >= 0) {
-      next_status_ = now + status_ticks_;
-      send(status_frame(st));
+    if (status_ticks_ != 0 && due(now, next_status_, status_ticks_)) {
+      status_ = status_frame(st);
+      status_waiting_ = true;
     }
     flush(port);
+    if (tx_count_ == 0 && heartbeat_waiting_ && port.try_send(heartbeat_)) heartbeat_waiting_ = false;
+    if (tx_count_ == 0 && status_waiting_ && port.try_send(status_)) status_waiting_ = false;
     counters_.received = received_;
     counters_.ignored = ignored_.load(std::memory_order_relaxed);
     counters_.rx_overruns = rx_overruns_.load(std::memory_order_relaxed);
@@ -181,12 +202,24 @@ class Node {
     return static_cast<std::int32_t>(fx::div_round(nm, 1000));
   }
 
-  void apply_periods() {
+  // A deadline passed: the next one a period later, or a period from now when it fell behind.
+  static bool due(std::uint32_t now, std::uint32_t& next, std::uint32_t period) {
+    if (static_cast<std::int32_t>(now - next) < 0) return false;
+    next += period;
+    if (static_cast<std::int32_t>(now - next) >= 0) next = now + period;
+    return true;
+  }
+  // The periods from the parameters; a changed period counts from now.
+  void apply_periods(std::uint32_t now) {
     watchdog_ticks_ = ticks_of_ms(params_.watchdog_ms);
-    heartbeat_ticks_ = ticks_of_ms(params_.heartbeat_ms);
-    if (heartbeat_ticks_ == 0) heartbeat_ticks_ = 1;
-    status_ticks_ = ticks_of_ms(params_.status_ms);
-    if (params_.status_ms > 0 && status_ticks_ == 0) status_ticks_ = 1;
+    const std::uint32_t hb = ticks_of_ms(params_.heartbeat_ms);
+    const std::uint32_t heartbeat = hb == 0 ? 1 : hb;
+    const std::uint32_t s = ticks_of_ms(params_.status_ms);
+    const std::uint32_t status = params_.status_ms > 0 && s == 0 ? 1 : s;
+    if (heartbeat != heartbeat_ticks_) next_heartbeat_ = now + heartbeat;
+    if (status != status_ticks_) next_status_ = now + status;
+    heartbeat_ticks_ = heartbeat;
+    status_ticks_ = status;
   }
   // Whole ticks nearest `ms` (ms <= 60,000: no overflow).
   std::uint32_t ticks_of_ms(std::int32_t ms) const {
@@ -323,7 +356,7 @@ class Node {
     if (info == nullptr) return error(Cmd::set_param, Reason::unknown_param, s.param);
     if (s.value < info->min || s.value > info->max) return error(Cmd::set_param, Reason::out_of_range, 1);
     *params_.field(info->id) = s.value;
-    if (info->applies_now) apply_periods();
+    if (info->applies_now) apply_periods(app_.status().tick);
     send(encode(node_, ParamValue{s.param, s.value}));
   }
   void save() {
@@ -398,11 +431,13 @@ class Node {
   Store& store_;
   NodeParams params_;
   const std::uint8_t node_;
-  std::uint32_t watchdog_ticks_ = 0, heartbeat_ticks_ = 1, status_ticks_ = 0;
+  std::uint32_t watchdog_ticks_ = 0, heartbeat_ticks_ = 0, status_ticks_ = 0;
   std::uint32_t last_valid_ = 0, next_heartbeat_ = 0, next_status_ = 0;
   std::uint8_t seq_ = 0;
   bool bus_failed_ = false;
   PaperTimes times_{};
+  CanFrame heartbeat_{}, status_{};
+  bool heartbeat_waiting_ = false, status_waiting_ = false;
   Upload upload_{};
   NodeCounters counters_{};
   std::uint32_t received_ = 0;

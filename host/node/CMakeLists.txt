@@ -1,0 +1,16 @@
+# ldm-node: a simulated driver node (the application and CAN node on the host plant, in real
+# time, on a SocketCAN interface).
+find_package(CLI11 CONFIG REQUIRED)
+find_package(tomlplusplus REQUIRED)
+find_package(nlohmann_json REQUIRED)
+find_package(Threads REQUIRED)
+
+# The parameter store (TOML, atomic save), for ldm-node and its tests.
+add_library(ldm_node_params STATIC src/param_file.cpp)
+target_include_directories(ldm_node_params PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_link_libraries(ldm_node_params PUBLIC ldm_firmware PRIVATE tomlplusplus::tomlplusplus)
+
+add_executable(ldm-node src/main.cpp src/options.cpp)
+target_link_libraries(ldm-node PRIVATE ldm_node_params ldm_plant_file ldm_sim ldm_hal_linux CLI11::CLI11
+                      nlohmann_json::nlohmann_json Threads::Threads)
+target_compile_definitions(ldm-node PRIVATE LDM_VERSION="${PROJECT_VERSION}")

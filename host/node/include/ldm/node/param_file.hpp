@@ -1,0 +1,78 @@
+// ldm-node's parameter store: the node's parameters (can::NodeParams) in a small TOML file, one
+// key per parameter named as in can::kParams (omega_urad_s = 41265760, ...), integers in the
+// wire's units.
+//
+// Loading: a missing file is no error (the node starts from its defaults); a file that is there
+// must be readable and valid: a TOML syntax error, an unknown key, a value that is not an
+// integer or is outside its range is one message naming the file and the line.
+//
+// Saving (can::ParamStore, for SaveParams) is atomic: the text goes to FILE.tmp, which is
+// fsync'd and renamed over FILE, then FILE's directory is fsync'd. A crash at any point leaves
+// FILE either as it was or as saved, never partly written; a FILE.tmp left over by a crash is
+// ignored by load() and overwritten by the next save().
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <cstdio>
+#include <optional>
+#include <string>
+
+#include "ldm/can_node.hpp"
+
+namespace ldm::node {
+
+// Which parameters a file gave, indexed by can::Param.
+struct ParamsGiven {
+  std::array<bool, 10> given{};
+  bool has(can::Param p) const { return given[static_cast<std::size_t>(p)]; }
+  void set(can::Param p) { given[static_cast<std::size_t>(p)] = true; }
+};
+
+class ParamFile {
+ public:
+  // save()'s codes (the Error frame's detail for a failed SaveParams).
+  enum Code : std::uint16_t {
+    kOk = 0,
+    kNoFile = 1,   // no --params file: nowhere to save
+    kInvalid = 2,  // a value out of its range: not written
+    kCreate = 3,   // FILE.tmp cannot be created
+    kWrite = 4,    // writing FILE.tmp failed (a full disk, ...)
+    kSync = 5,     // fsync of FILE.tmp failed
+    kRename = 6,   // FILE.tmp cannot be renamed over FILE
+    kSyncDir = 7,  // the rename is done but the directory's fsync failed
+  };
+
+  // `path` empty: no file (load() finds nothing, save() fails with kNoFile). `report`: where a
+  // failed save() prints its reason, one line "ldm-node: SaveParams: ..." (nullptr: nowhere).
+  explicit ParamFile(std::string path, std::FILE* report = stderr);
+
+  const std::string& path() const { return path_; }
+  std::string temp_path() const { return path_ + ".tmp"; }
+
+  // Reads the file over `params` (each key given replaces its field, marked in `given`).
+  // Returns the message "FILE: line N: ..." (or "FILE: ..." without a line) when the file is
+  // there but unreadable or invalid; nothing when it was read or is missing (`found` says which).
+  std::optional<std::string> load(can::NodeParams& params, ParamsGiven& given, bool& found) const;
+
+  // can::ParamStore: writes every parameter atomically (above). 0, or a Code; the reason is
+  // printed to `report` and kept in last_error().
+  std::uint16_t save(const can::NodeParams& params);
+  const std::string& last_error() const { return last_error_; }
+  std::uint32_t saves() const { return saves_; }
+
+ private:
+  std::uint16_t fail(Code code, const std::string& why);
+
+  std::string path_;
+  std::FILE* report_;
+  std::string last_error_;
+  std::uint32_t saves_ = 0;
+};
+
+static_assert(can::ParamStore<ParamFile>);
+
+// The file's text for `params` (what save() writes).
+std::string format_params(const can::NodeParams& params);
+
+}  // namespace ldm::node

@@ -1,0 +1,619 @@
+// ldm-node: a simulated LDM driver node. The real application and CAN node (ldm::App and
+// ldm::can::Node, unchanged: the code a board runs) on the fake bridge, whose applied duty drives
+// the host plant, in real time, behind the CAN protocol on a SocketCAN interface.
+//
+// Threads:
+// - the tick thread: one tick every tick_us on absolute CLOCK_MONOTONIC deadlines
+//   (clock_nanosleep TIMER_ABSTIME): app.on_tick(), then the plant advanced by one tick with the
+//   duty the bridge applies. SCHED_FIFO when permitted. A late tick is still run (the deadlines
+//   stay absolute, so the simulated time keeps pace with the clock) and counted; a backlog of
+//   more than kMaxCatchUp ticks is dropped (counted too), so an overloaded machine still runs
+//   the main thread.
+// - the main thread: the socket, the App's main loop and the node's (below).
+#include <pthread.h>
+#include <sched.h>
+#include <signal.h>
+#include <sys/mman.h>
+#include <time.h>
+
+#include <algorithm>
+#include <array>
+#include <atomic>
+#include <cerrno>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <exception>
+#include <fstream>
+#include <memory>
+#include <new>
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <stdexcept>
+#include <string>
+#include <thread>
+
+#include "ldm/app.hpp"
+#include "ldm/can_node.hpp"
+#include "ldm/hal/fake_bridge.hpp"
+#include "ldm/hal/linux/socketcan.hpp"
+#include "ldm/host/plant.hpp"
+#include "ldm/node/param_file.hpp"
+#include "ldm/sim/runner.hpp"
+#include "options.hpp"
+#include "pi_mutex.hpp"
+#include "plant_file.hpp"
+
+namespace {
+
+using namespace ldm;
+using hal::linux_can::SocketCan;
+
+struct NullWatchdog {
+  void start() noexcept {}
+  void feed() noexcept {}
+};
+
+using NodeApp = App<hal::FakeBridge, NullWatchdog, node::PiMutex>;
+// Frames handed to the node between two of its polls. Each may be answered (ParamValue, Error:
+// at most two for a Stages frame), and the node's transmit queue (16 frames) only drains at the
+// end of a poll, with the heartbeat and status besides: 4 frames keep every answer. More waiting
+// in the socket are read at once, without a wait.
+constexpr std::size_t kRxPerPoll = 4;
+using CanNode = can::Node<NodeApp, node::ParamFile>;
+
+// The signal that asked to stop (0: none). Lock-free, so the handler may store it.
+std::atomic<int> g_stop_signal{0};
+static_assert(std::atomic<int>::is_always_lock_free);
+extern "C" void on_stop_signal(int signal_number) {
+  g_stop_signal.store(signal_number, std::memory_order_relaxed);
+}
+
+void install_stop_handlers() {
+  struct sigaction sa {};
+  sa.sa_handler = on_stop_signal;
+  sigemptyset(&sa.sa_mask);
+  sa.sa_flags = 0;  // no SA_RESTART: a signal ends the main loop's wait at once
+  sigaction(SIGTERM, &sa, nullptr);
+  sigaction(SIGINT, &sa, nullptr);
+}
+
+std::string fmt(const char* format, double v) {
+  char text[64];
+  std::snprintf(text, sizeof text, format, v);
+  return text;
+}
+
+const char* app_state_name(AppState s) {
+  switch (s) {
+    case AppState::idle: return "idle";
+    case AppState::moving: return "moving";
+    case AppState::holding: return "holding";
+    case AppState::fault: return "fault";
+  }
+  return "unknown";
+}
+const char* fault_name(Fault f) {
+  const char* n = can::name_of(can::kFaultNames, static_cast<std::int64_t>(f));
+  return n != nullptr ? n : "unknown";
+}
+const char* node_state_name(AppState s) {
+  const char* n = can::name_of(can::kStateNames, static_cast<std::int64_t>(CanNode::node_state(s)));
+  return n != nullptr ? n : "unknown";
+}
+
+// What the tick thread measures, read by the main thread after the join (or as relaxed
+// atomics while it runs).
+struct TickStats {
+  static constexpr std::size_t kBins = 10'001;  // wake latency in whole us, the last bin: 10 ms or more
+  std::atomic<std::uint64_t> ticks{0};
+  std::atomic<std::uint64_t> late{0};
+  std::atomic<std::uint64_t> dropped{0};  // ticks never run: the thread was too far behind
+  std::int64_t max_latency_ns = 0;
+  std::array<std::uint32_t, kBins> latency_us{};
+
+  // The wake latency under which `fraction` of the ticks woke, in us.
+  std::size_t percentile_us(double fraction) const {
+    std::uint64_t total = 0;
+    for (std::uint32_t n : latency_us) total += n;
+    if (total == 0) return 0;
+    const auto want = static_cast<std::uint64_t>(std::ceil(fraction * static_cast<double>(total)));
+    std::uint64_t seen = 0;
+    for (std::size_t i = 0; i < kBins; ++i) {
+      seen += latency_us[i];
+      if (seen >= want) return i;
+    }
+    return kBins - 1;
+  }
+};
+
+struct TickShared {
+  std::atomic<bool> go{false};
+  std::atomic<bool> stop{false};
+  std::atomic<bool> failed{false};
+  std::string failure;  // written before `failed` is set
+  TickStats stats;
+};
+
+timespec add_ns(timespec t, std::int64_t ns) {
+  t.tv_nsec += static_cast<long>(ns % 1'000'000'000);
+  t.tv_sec += static_cast<time_t>(ns / 1'000'000'000);
+  if (t.tv_nsec >= 1'000'000'000) {
+    t.tv_nsec -= 1'000'000'000;
+    ++t.tv_sec;
+  }
+  return t;
+}
+std::int64_t diff_ns(const timespec& a, const timespec& b) {
+  return (static_cast<std::int64_t>(a.tv_sec) - b.tv_sec) * 1'000'000'000 + (a.tv_nsec - b.tv_nsec);
+}
+std::int64_t now_ns() {
+  timespec t{};
+  clock_gettime(CLOCK_MONOTONIC, &t);
+  return static_cast<std::int64_t>(t.tv_sec) * 1'000'000'000 + t.tv_nsec;
+}
+
+// The simulated board: the application, its bridge, the node and the plant it drives. Held on
+// the heap (the App and Node are a few kilobytes), built once, torn down after the tick thread
+// has been joined.
+struct Board {
+  Board(const Model& m, const AppConfig& config, const can::NodeParams& params, node::ParamFile& store,
+        std::unique_ptr<host::Plant> p)
+      : model{m}, app{bridge, dog, lock, model, config}, plant{std::move(p)} {
+    app.start();
+    node = std::make_unique<CanNode>(app, params, store);
+  }
+  const Model model;
+  hal::FakeClock clock;
+  hal::FakeBridge bridge{clock, 65535};
+  node::PiMutex lock;
+  NullWatchdog dog;
+  NodeApp app;
+  std::unique_ptr<CanNode> node;
+  std::unique_ptr<host::Plant> plant;  // the tick thread's, until it is joined
+};
+
+// The tick thread's loop. Deadlines are absolute, on the grid start + k ticks: a tick that wakes
+// late still runs (the next ones follow at once, catching up), so the simulated time keeps pace
+// with the clock. Only when the thread is more than kMaxCatchUp ticks behind does it drop the
+// backlog and sleep kMaxCatchUp ticks: on an overloaded machine (a tick's work longer than a
+// tick, as in user-mode Linux at 100 us) the real-time tick thread would otherwise never leave
+// the processor to the main thread, which reads the frames (an Estop among them). The dropped
+// ticks are counted, and warned about once.
+constexpr std::int64_t kMaxCatchUp = 10;
+
+void run_ticks(Board& b, TickShared& shared, std::uint32_t tick_us) {
+  shared.go.wait(false);
+  const std::int64_t tick_ns = std::int64_t{tick_us} * 1000;
+  const double tick_s = tick_us * 1e-6;
+  timespec deadline{};
+  clock_gettime(CLOCK_MONOTONIC, &deadline);
+  deadline = add_ns(deadline, tick_ns);
+  TickStats& st = shared.stats;
+  while (!shared.stop.load(std::memory_order_relaxed)) {
+    while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &deadline, nullptr) == EINTR) {
+    }
+    if (shared.stop.load(std::memory_order_relaxed)) break;  // the bridge is off: no tick after
+    timespec woke{};
+    clock_gettime(CLOCK_MONOTONIC, &woke);
+    const std::int64_t latency = std::max<std::int64_t>(0, diff_ns(woke, deadline));
+    st.max_latency_ns = std::max(st.max_latency_ns, latency);
+    ++st.latency_us[std::min<std::size_t>(static_cast<std::size_t>(latency / 1000), TickStats::kBins - 1)];
+    // Late: it ran when the next tick was already due.
+    if (latency >= tick_ns) st.late.fetch_add(1, std::memory_order_relaxed);
+
+    b.app.on_tick();
+    double duty = 0.0;
+    {
+      // The bridge is written under this lock (by this thread's tick and by a trip from the main
+      // thread), and the fake bridge stamps its events with the clock.
+      hal::LockGuard<node::PiMutex> guard{b.lock};
+      duty = b.bridge.applied_duty();
+      b.clock.advance();
+    }
+    try {
+      b.plant->advance(tick_s, duty);
+    } catch (const std::exception& e) {
+      shared.failure = e.what();
+      shared.failed.store(true, std::memory_order_release);
+      return;
+    }
+    st.ticks.fetch_add(1, std::memory_order_relaxed);
+
+    deadline = add_ns(deadline, tick_ns);
+    timespec done{};
+    clock_gettime(CLOCK_MONOTONIC, &done);
+    if (const std::int64_t behind = diff_ns(done, deadline); behind > kMaxCatchUp * tick_ns) {
+      // To the grid point kMaxCatchUp ticks ahead: that long for the main thread to run.
+      const std::int64_t dropped = behind / tick_ns + 1 + kMaxCatchUp;
+      deadline = add_ns(deadline, dropped * tick_ns);
+      st.dropped.fetch_add(static_cast<std::uint64_t>(dropped), std::memory_order_relaxed);
+    }
+  }
+}
+
+// A hal::CanPort over the socket that counts the frames that went through.
+struct CountingPort {
+  SocketCan& can;
+  std::uint64_t sent = 0;
+  std::uint64_t received = 0;
+  bool try_send(const hal::CanFrame& f) {
+    if (!can.try_send(f)) return false;
+    ++sent;
+    return true;
+  }
+  bool try_receive(hal::CanFrame& f) {
+    if (!can.try_receive(f)) return false;
+    ++received;
+    return true;
+  }
+  hal::CanBusState bus_state() const { return can.bus_state(); }
+};
+static_assert(hal::CanPort<CountingPort>);
+
+// Everything worked out before the node starts.
+struct Setup {
+  host::PlantParams plant;
+  std::string plant_name;
+  can::NodeParams params;
+  bool calibration_derived = false;  // any of omega/zeta/gain from the plant, not the file
+  bool params_found = false;
+};
+
+int bad_input(const std::string& message) {
+  std::fprintf(stderr, "ldm-node: %s\n", message.c_str());
+  return 2;
+}
+
+// The plant, the parameters and the model, or exit status 2 with the message printed.
+std::optional<int> prepare(const node::Options& o, node::ParamFile& store, Setup& s) {
+  s.plant = host::default_plant();
+  s.plant_name = "the paper's (default)";
+  if (!o.plant_file.empty()) {
+    if (auto bad = sim::cli::read_plant_file(o.plant_file, s.plant))
+      return bad_input("--plant " + o.plant_file + ": " + *bad);
+    s.plant_name = o.plant_file;
+  }
+  if (auto bad = s.plant.validate()) return bad_input("plant: " + *bad);
+
+  can::NodeParams& p = s.params;
+  node::ParamsGiven given;
+  if (auto bad = store.load(p, given, s.params_found)) return bad_input("--params " + *bad);
+  if (o.tick_us)
+    p.tick_us = static_cast<std::int32_t>(*o.tick_us);
+  else if (!given.has(can::Param::tick_us))
+    p.tick_us = 100;
+  // The calibration the file does not give: as ldm-sim calibrates its firmware model.
+  if (!given.has(can::Param::omega_urad_s) || !given.has(can::Param::zeta_ppm) ||
+      !given.has(can::Param::gain_nm_per_duty)) {
+    ModelSpec derived;
+    if (std::string bad = sim::model_spec_for(s.plant, p.tick_us * 1e-6, derived); !bad.empty())
+      return bad_input("plant: " + bad + " (the firmware's model range)");
+    if (!given.has(can::Param::omega_urad_s))
+      p.omega_urad_s = static_cast<std::int32_t>(derived.omega_urad_s);
+    if (!given.has(can::Param::zeta_ppm)) p.zeta_ppm = static_cast<std::int32_t>(derived.zeta_ppm);
+    if (!given.has(can::Param::gain_nm_per_duty)) p.gain_nm_per_duty = derived.gain_nm_per_duty;
+    s.calibration_derived = true;
+  }
+  if (!given.has(can::Param::duty_limit_pct_x100))
+    p.duty_limit_pct_x100 = static_cast<std::int32_t>(std::lround(host::default_duty_max() * 10'000));
+  if (o.node) {
+    p.node_id = *o.node;
+  } else if (!given.has(can::Param::node_id)) {
+    return bad_input(o.params_file.empty() ? "--node: required (the node id, 1..63)"
+                                           : "--node: required (" + o.params_file + " gives no node_id)");
+  }
+  for (const can::ParamInfo& info : can::kParams) {
+    const std::int32_t v = p.get(info.id);
+    if (v < info.min || v > info.max)
+      return bad_input(std::string("parameter ") + info.name + " = " + std::to_string(v) + " is outside " +
+                       std::to_string(info.min) + ".." + std::to_string(info.max));
+  }
+  return std::nullopt;
+}
+
+void print_start(const node::Options& o, const Setup& s, bool full_model) {
+  const can::NodeParams& p = s.params;
+  const host::PlantParams& pl = s.plant;
+  std::string model = full_model ? "full model (L " + fmt("%.4g", pl.inductance_h * 1e3) + " mH, back-EMF " +
+                                       fmt("%.4g", pl.back_emf_v_s_per_m) + " V s/m, friction " +
+                                       fmt("%.4g", pl.friction_n * 1e3) + " mN)"
+                                 : std::string("ideal model");
+  std::printf("ldm-node: node %d on %s, tick %d us\n", p.node_id, o.interface.c_str(), p.tick_us);
+  std::printf("  plant %s: w %.4g rad/s, zeta %.4g, %.4g mm per full duty, stroke %.4g..%.4g mm, %s\n",
+              s.plant_name.c_str(), pl.natural_frequency_rad_s(), pl.damping_ratio(),
+              pl.gain_m_per_duty() * 1e3, pl.stop_low_m * 1e3, pl.stop_high_m * 1e3, model.c_str());
+  std::printf("  calibration %s: w %.6g rad/s, zeta %.6g, %.6g mm per full duty\n",
+              s.calibration_derived ? "derived from the plant" : ("from " + o.params_file).c_str(),
+              p.omega_urad_s * 1e-6, p.zeta_ppm * 1e-6, p.gain_nm_per_duty * 1e-6);
+  std::printf("  limit %.2f %%, heartbeat %d ms, status %s, watchdog %s, params %s\n",
+              p.duty_limit_pct_x100 / 100.0, p.heartbeat_ms,
+              p.status_ms == 0 ? "off" : (std::to_string(p.status_ms) + " ms").c_str(),
+              p.watchdog_ms == 0 ? "off" : (std::to_string(p.watchdog_ms) + " ms").c_str(),
+              o.params_file.empty() ? "none (SaveParams fails)"
+                                    : (o.params_file + (s.params_found ? "" : " (not there yet)")).c_str());
+  std::fflush(stdout);
+}
+
+// Real time for the tick thread: SCHED_FIFO, and the process's memory locked. One warning for
+// what was not permitted.
+void try_real_time(std::thread& tick_thread) {
+  std::string missing;
+  sched_param sp{};
+  sp.sched_priority = 40;
+  if (const int e = pthread_setschedparam(tick_thread.native_handle(), SCHED_FIFO, &sp); e != 0)
+    missing += std::string("SCHED_FIFO: ") + std::strerror(e);
+  // MCL_CURRENT only: every page mapped now (the threads' stacks, the board, the plant) is
+  // locked, and a later allocation never fails for the lock limit's sake.
+  if (mlockall(MCL_CURRENT) != 0)
+    missing += std::string(missing.empty() ? "" : "; ") + "mlockall: " + std::strerror(errno);
+  if (!missing.empty())
+    std::fprintf(
+        stderr,
+        "ldm-node: warning: running without real-time guarantees (%s); ticks may be late under load\n",
+        missing.c_str());
+}
+
+struct Summary {
+  const char* why = "";
+  std::uint64_t ticks = 0, late = 0, dropped = 0;
+  double max_latency_us = 0, p99_latency_us = 0;
+};
+
+bool write_state(const std::string& path, const node::Options& o, const Setup& s, const Board& b,
+                 const CountingPort& port, const ldm::Status& before, const Summary& sum,
+                 std::string& error) {
+  using nlohmann::json;
+  const host::PlantState ps = b.plant->state();
+  const ldm::Status now = b.app.status();
+  const can::NodeCounters& c = b.node->counters();
+  json j;
+  j["node"] = s.params.node_id;
+  j["interface"] = o.interface;
+  j["tick_us"] = s.params.tick_us;
+  j["stopped_by"] = sum.why;
+  j["plant"] = {
+      {"x_m", ps.x_m}, {"v_mps", ps.v_mps}, {"current_a", ps.current_a}, {"time_s", b.plant->time_s()}};
+  auto status_json = [](const ldm::Status& st) {
+    return json{{"state", app_state_name(st.state)},
+                {"node_state", node_state_name(st.state)},
+                {"fault", fault_name(st.fault)},
+                {"move_done", st.move_done},
+                {"target_nm", st.target.nm()},
+                {"estimate_nm", st.estimate.nm()},
+                {"tick", st.tick},
+                {"plans", st.plans},
+                {"rejected", st.rejected},
+                {"superseded", st.superseded},
+                {"late_plans", st.late},
+                {"outdated_plans", st.outdated},
+                {"refusals_lost", st.refusals_lost}};
+  };
+  j["app"] = status_json(before);       // when the stop came, before the bridge was turned off
+  j["app_at_exit"] = status_json(now);  // after it
+  j["counters"] = {{"frames_received", port.received},
+                   {"frames_sent", port.sent},
+                   {"received", c.received},
+                   {"ignored", c.ignored},
+                   {"rx_overruns", c.rx_overruns},
+                   {"errors", c.errors},
+                   {"tx_dropped", c.tx_dropped},
+                   {"heartbeats", c.heartbeats},
+                   {"watchdog_trips", c.watchdog_trips}};
+  j["ticks"] = {{"run", sum.ticks},
+                {"late", sum.late},
+                {"dropped", sum.dropped},
+                {"max_wake_latency_us", sum.max_latency_us},
+                {"p99_wake_latency_us", sum.p99_latency_us}};
+  j["bus_state"] = hal::to_string(port.bus_state());
+  std::ofstream out(path, std::ios::binary | std::ios::trunc);
+  out << j.dump(2) << "\n";
+  out.close();
+  if (!out) {
+    error = "--state-out " + path + ": cannot write: " + std::strerror(errno);
+    return false;
+  }
+  return true;
+}
+
+int run(const node::Options& o) {
+  node::ParamFile store{o.params_file};
+  Setup s;
+  if (auto status = prepare(o, store, s)) return *status;
+  const can::NodeParams& p = s.params;
+  const ModelSpec spec{static_cast<std::uint32_t>(p.omega_urad_s), static_cast<std::uint32_t>(p.zeta_ppm),
+                       p.gain_nm_per_duty, static_cast<std::uint32_t>(p.tick_us)};
+  const auto model = make_model(spec);
+  if (!model.ok())
+    return bad_input(std::string("the calibration (omega_urad_s ") + std::to_string(p.omega_urad_s) +
+                     ", zeta_ppm " + std::to_string(p.zeta_ppm) + ", gain_nm_per_duty " +
+                     std::to_string(p.gain_nm_per_duty) + ", tick_us " + std::to_string(p.tick_us) +
+                     ") is no model the firmware can run: " + to_string(model.error()));
+
+  // The plant as ldm-sim builds it: the full model when any non-ideal physics is in it.
+  sim::RunConfig plant_config;
+  plant_config.plant = s.plant;
+  const bool full_model = sim::needs_full_model(plant_config);
+  std::unique_ptr<host::Plant> plant;
+  try {
+    plant = full_model ? host::make_full_plant(s.plant, sim::full_model_options(plant_config))
+                       : host::make_ideal_plant(s.plant);
+    plant->reset(host::PlantState{});  // at rest at 0, the bridge off
+  } catch (const std::invalid_argument& e) {
+    return bad_input(std::string("plant: ") + e.what());
+  }
+
+  std::unique_ptr<SocketCan> can;
+  try {
+    can = std::make_unique<SocketCan>(o.interface,
+                                      hal::linux_can::node_filters(static_cast<std::uint8_t>(p.node_id)));
+  } catch (const std::runtime_error& e) {
+    std::fprintf(stderr, "ldm-node: %s\n", e.what());
+    return 1;
+  }
+  if (!o.quiet) print_start(o, s, full_model);
+
+  const AppConfig config{Duty::from_centi_pct(p.duty_limit_pct_x100),
+                         ticks_covering(kPlanDeadlineUs, static_cast<std::uint32_t>(p.tick_us)), Ticks{0}};
+  auto board = std::make_unique<Board>(model.value(), config, p, store, std::move(plant));
+  TickShared shared;
+  const auto tick_us = static_cast<std::uint32_t>(p.tick_us);
+
+  // The tick thread never takes the stop signals: they go to the main thread's wait.
+  sigset_t stop_signals, previous;
+  sigemptyset(&stop_signals);
+  sigaddset(&stop_signals, SIGTERM);
+  sigaddset(&stop_signals, SIGINT);
+  pthread_sigmask(SIG_BLOCK, &stop_signals, &previous);
+  std::thread tick_thread{[&] { run_ticks(*board, shared, tick_us); }};
+  pthread_sigmask(SIG_SETMASK, &previous, nullptr);
+  // Should the main loop throw (out of memory), the bridge still goes off and the thread is
+  // joined before the board it ticks is destroyed.
+  struct Joiner {
+    NodeApp& app;
+    TickShared& shared;
+    std::thread& thread;
+    void stop() {
+      app.trip(Fault::external);  // a trip latches the first reason: a fault latched earlier stays
+      shared.stop.store(true);
+      shared.go.store(true);
+      shared.go.notify_one();
+      if (thread.joinable()) thread.join();
+    }
+    ~Joiner() { stop(); }
+  } joiner{board->app, shared, tick_thread};
+  try_real_time(tick_thread);
+
+  CountingPort port{*can};
+  CanNode& node = *board->node;
+  NodeApp& app = board->app;
+  const std::int64_t start_ns = now_ns();
+  const std::int64_t end_ns =
+      o.duration_s ? start_ns + static_cast<std::int64_t>(std::llround(*o.duration_s * 1e9)) : INT64_MAX;
+  const std::chrono::microseconds wait_for{tick_us};
+  hal::CanBusState last_state = port.bus_state();
+  Summary sum;
+  int status = 0;
+  bool gone = false;
+  bool more = false;
+  bool warned_dropped = false;
+  shared.go.store(true);
+  shared.go.notify_one();
+
+  // The main thread is both the node's receive context and the main loop: frames are read
+  // from the socket here and handed to node.receive() (where an Estop trips the bridge at once),
+  // then the App's main loop (planning) and the node's (decoding, commands, answers, heartbeat,
+  // watchdog, bus state) run. The wait is a tick at most, so a plan the tick asked for is made
+  // well inside the application's lead (kPlanDeadlineUs).
+  for (;;) {
+    if (const int sig = g_stop_signal.load(std::memory_order_relaxed); sig != 0) {
+      sum.why = sig == SIGINT ? "SIGINT" : "SIGTERM";
+      break;
+    }
+    if (now_ns() >= end_ns) {
+      sum.why = "duration";
+      break;
+    }
+    if (shared.failed.load(std::memory_order_acquire)) {
+      sum.why = "plant failure";
+      status = 1;
+      break;
+    }
+    if (!more) can->wait_readable_for(wait_for);
+    std::size_t taken = 0;
+    hal::CanFrame f;
+    while (taken < kRxPerPoll && port.try_receive(f)) {
+      node.receive(f);
+      ++taken;
+    }
+    more = taken == kRxPerPoll;  // perhaps more waiting: no wait next time
+    app.poll();
+    node.poll(port);
+    if (!warned_dropped && shared.stats.dropped.load(std::memory_order_relaxed) != 0) {
+      std::fprintf(
+          stderr,
+          "ldm-node: warning: the tick thread fell more than %lld ticks behind and dropped ticks: this "
+          "machine does not keep up with a %u us tick (a longer --tick-us would)\n",
+          static_cast<long long>(kMaxCatchUp), tick_us);
+      warned_dropped = true;
+    }
+    const hal::CanBusState bus = port.bus_state();
+    if (bus == hal::CanBusState::gone) {
+      sum.why = "interface gone";
+      status = 1;
+      gone = true;
+      break;
+    }
+    if (bus != last_state) {
+      // (node.poll() has just tripped the node on a bus-off.)
+      if (bus == hal::CanBusState::bus_off)
+        std::fprintf(stderr, "ldm-node: %s: bus-off; bridge off (fault %s), running on\n",
+                     o.interface.c_str(), fault_name(app.status().fault));
+      else
+        std::fprintf(stderr, "ldm-node: %s: %s\n", o.interface.c_str(), hal::to_string(bus));
+      last_state = bus;
+    }
+  }
+
+  // Stop: the bridge off first, then the ticks.
+  const ldm::Status before = app.status();
+  joiner.stop();
+  if (gone) {
+    std::fprintf(stderr, "ldm-node: %s: interface gone; bridge off (fault %s)\n", o.interface.c_str(),
+                 fault_name(app.status().fault));
+  } else if (shared.failed.load()) {
+    std::fprintf(stderr, "ldm-node: plant model: %s; bridge off\n", shared.failure.c_str());
+  }
+
+  const TickStats& ts = shared.stats;
+  sum.ticks = ts.ticks.load();
+  sum.late = ts.late.load();
+  sum.dropped = ts.dropped.load();
+  sum.max_latency_us = static_cast<double>(ts.max_latency_ns) / 1000.0;
+  sum.p99_latency_us = static_cast<double>(ts.percentile_us(0.99));
+  const can::NodeCounters& c = node.counters();
+  std::fprintf(stderr,
+               "ldm-node: stopped (%s): %llu ticks (%.3f s), %llu late, %llu dropped, wake latency max %.0f "
+               "us, p99 %.0f us; "
+               "frames received %llu (for this node %u, others %u), sent %llu; errors %u (Error frames), "
+               "tx dropped %u, rx overruns %u, watchdog trips %u\n",
+               sum.why, static_cast<unsigned long long>(sum.ticks),
+               static_cast<double>(sum.ticks) * tick_us * 1e-6, static_cast<unsigned long long>(sum.late),
+               static_cast<unsigned long long>(sum.dropped), sum.max_latency_us, sum.p99_latency_us,
+               static_cast<unsigned long long>(port.received), c.received, c.ignored,
+               static_cast<unsigned long long>(port.sent), c.errors, c.tx_dropped, c.rx_overruns,
+               c.watchdog_trips);
+  if (!o.state_out.empty()) {
+    std::string error;
+    if (!write_state(o.state_out, o, s, *board, port, before, sum, error)) {
+      std::fprintf(stderr, "ldm-node: %s\n", error.c_str());
+      return 1;
+    }
+  }
+  return status;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  install_stop_handlers();
+  try {
+    const ldm::node::ParseResult parsed = ldm::node::parse(argc, argv);
+    if (parsed.exit_status == 0) {
+      std::fputs(parsed.text.c_str(), stdout);
+      return std::fflush(stdout) == 0 ? 0 : 1;
+    }
+    if (parsed.exit_status > 0) {
+      std::fprintf(stderr, "%s\n", parsed.text.c_str());
+      return parsed.exit_status;
+    }
+    return run(parsed.options);
+  } catch (const std::bad_alloc&) {
+    std::fprintf(stderr, "ldm-node: out of memory\n");
+    return 1;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "ldm-node: %s\n", e.what());
+    return 1;
+  }
+}

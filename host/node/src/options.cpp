@@ -1,0 +1,185 @@
+// ldm-node's command line (CLI11), checked into Options with messages that name the flag, the
+// rule and the value given.
+#include "options.hpp"
+
+#include <CLI/CLI.hpp>
+#include <charconv>
+#include <cmath>
+#include <cstdio>
+#include <string_view>
+
+#include "ldm/can_protocol.hpp"
+
+#ifndef LDM_VERSION
+#define LDM_VERSION "unknown"
+#endif
+
+namespace ldm::node {
+namespace {
+
+struct Invalid {
+  std::string message;
+};
+[[noreturn]] void fail(std::string message) { throw Invalid{std::move(message)}; }
+
+std::string_view trim(std::string_view s) {
+  while (!s.empty() && (s.front() == ' ' || s.front() == '\t')) s.remove_prefix(1);
+  while (!s.empty() && (s.back() == ' ' || s.back() == '\t')) s.remove_suffix(1);
+  return s;
+}
+
+std::optional<long long> parse_whole(std::string_view text) {
+  text = trim(text);
+  if (!text.empty() && text.front() == '+') text.remove_prefix(1);
+  long long v = 0;
+  const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), v);
+  if (text.empty() || ec != std::errc{} || end != text.data() + text.size()) return std::nullopt;
+  return v;
+}
+
+std::optional<double> parse_number(std::string_view text) {
+  text = trim(text);
+  if (!text.empty() && text.front() == '+') text.remove_prefix(1);
+  double v = 0.0;
+  const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), v);
+  if (text.empty() || ec != std::errc{} || end != text.data() + text.size() || !std::isfinite(v))
+    return std::nullopt;
+  return v;
+}
+
+std::string one_line(std::string text) {
+  for (char& ch : text) {
+    if (ch == '\n' || ch == '\r') ch = ' ';
+  }
+  while (!text.empty() && text.back() == ' ') text.pop_back();
+  return text;
+}
+
+// The longest --duration-s: far beyond any test, and well inside the nanosecond clock.
+constexpr double kMaxDurationS = 1e7;
+
+constexpr const char* kFooter = R"(
+The node: the firmware application and CAN node (the same code a board runs) on a simulated
+bridge driving the host plant in real time, one tick every --tick-us on CLOCK_MONOTONIC, behind
+the CAN protocol (firmware/include/ldm/can_protocol.hpp, docs/can/ldm.dbc) on a SocketCAN
+interface (vcan0 for tests). Bus-off: the node trips (fault bus_off) and runs on; the interface
+gone (deleted, set down): bridge off, exit 1.
+--plant FILE: ldm-sim's plant file (TOML, a [plant] table; see ldm-sim --help); default: the
+  plant fitted to the paper, full model (inductance, back-EMF, friction).
+--params FILE: TOML, one integer per parameter named as the protocol's (omega_urad_s, zeta_ppm,
+  gain_nm_per_duty, duty_limit_pct_x100, tick_us, watchdog_ms, heartbeat_ms, status_ms, node_id);
+  missing keys, or a missing file, take the defaults: the calibration derived from the plant as
+  ldm-sim derives its firmware model, the paper's duty limit 57.97 %, tick 100 us. SaveParams
+  writes it atomically (FILE.tmp, fsync, rename). --node and --tick-us override the file.
+Real time: the tick thread asks for SCHED_FIFO and the process for mlockall; without the
+  permission it warns once and runs at normal priority. Late ticks (started a whole tick or more
+  after their deadline) are counted; the plant still advances one tick per tick.
+SIGTERM, SIGINT or the end of --duration-s: bridge off, a summary line on stderr, exit 0.
+Exit status: 0 stopped by a signal or --duration-s; 1 runtime failure (no CAN in this kernel, the
+  interface missing or gone, a breakdown of the plant model, cannot write --state-out); 2 bad input
+  (flags, the plant or params file, a calibration outside the firmware's model range).
+Examples:
+  ldm-node --interface vcan0 --node 1
+  ldm-node --interface vcan0 --node 2 --params node2.toml --plant myplant.toml
+  ldm-node --interface vcan0 --node 1 --duration-s 5 --state-out state.json --quiet)";
+
+}  // namespace
+
+ParseResult parse(int argc, const char* const* argv) {
+  CLI::App app{
+      "Simulated LDM driver node: the real firmware application and CAN node on the host plant, in "
+      "real time, on a SocketCAN interface.",
+      "ldm-node"};
+  app.set_version_flag("--version", LDM_VERSION);
+  app.footer(kFooter);
+  std::string interface, node, plant, params, tick_us, duration_s, state_out;
+  bool quiet = false;
+  app.add_option("--interface", interface, "SocketCAN interface, e.g. vcan0 (required)")->type_name("IF");
+  CLI::Option* node_opt =
+      app.add_option("--node", node, "node id 1..63 (required unless the params file has node_id)")
+          ->type_name("N");
+  CLI::Option* plant_opt =
+      app.add_option("--plant", plant, "TOML plant file as ldm-sim's (default: the paper's plant)")
+          ->type_name("FILE");
+  CLI::Option* params_opt =
+      app.add_option("--params", params, "TOML parameter file: read at start, written by SaveParams")
+          ->type_name("FILE");
+  CLI::Option* tick_opt =
+      app.add_option("--tick-us", tick_us,
+                     "scheduler tick, whole us in 20..1000 (default: the file's, else 100)")
+          ->type_name("US");
+  CLI::Option* duration_opt =
+      app.add_option("--duration-s", duration_s,
+                     "run this long, then stop as on SIGTERM (default: until a signal)")
+          ->type_name("S");
+  CLI::Option* state_opt = app.add_option("--state-out", state_out,
+                                          "write the final plant state, counters and status as JSON at exit")
+                               ->type_name("FILE");
+  app.add_flag("--quiet", quiet, "print nothing at start");
+
+  ParseResult r;
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::CallForHelp&) {
+    r.exit_status = 0;
+    r.text = app.help();
+    return r;
+  } catch (const CLI::CallForAllHelp&) {
+    r.exit_status = 0;
+    r.text = app.help("", CLI::AppFormatMode::All);
+    return r;
+  } catch (const CLI::CallForVersion& e) {
+    r.exit_status = 0;
+    r.text = std::string(e.what()) + "\n";
+    return r;
+  } catch (const CLI::ParseError& e) {
+    r.exit_status = 2;
+    r.text = one_line("ldm-node: " + std::string(e.what()));
+    return r;
+  }
+
+  try {
+    Options& o = r.options;
+    if (trim(interface).empty()) fail("--interface: required (the SocketCAN interface, e.g. vcan0)");
+    o.interface = interface;
+    if (node_opt->count() > 0) {
+      const auto n = parse_whole(node);
+      if (!n || *n < 1 || *n > can::kMaxNode)
+        fail("--node: must be a whole number in 1.." + std::to_string(can::kMaxNode) + " (got '" + node +
+             "')");
+      o.node = static_cast<int>(*n);
+    }
+    if (plant_opt->count() > 0) {
+      if (plant.empty()) fail("--plant: empty file name");
+      o.plant_file = plant;
+    }
+    if (params_opt->count() > 0) {
+      if (params.empty()) fail("--params: empty file name");
+      o.params_file = params;
+    }
+    if (tick_opt->count() > 0) {
+      const auto t = parse_whole(tick_us);
+      if (!t || *t < 20 || *t > 1000)
+        fail("--tick-us: must be a whole number of microseconds in 20..1000 (got '" + tick_us + "')");
+      o.tick_us = static_cast<std::uint32_t>(*t);
+    }
+    if (duration_opt->count() > 0) {
+      const auto d = parse_number(duration_s);
+      if (!d) fail("--duration-s: '" + duration_s + "' is not a number (seconds)");
+      if (!(*d > 0.0 && *d <= kMaxDurationS))
+        fail("--duration-s: must be in (0, 1e7] s (got '" + duration_s + "')");
+      o.duration_s = *d;
+    }
+    if (state_opt->count() > 0) {
+      if (state_out.empty()) fail("--state-out: empty file name");
+      o.state_out = state_out;
+    }
+    o.quiet = quiet;
+  } catch (const Invalid& bad) {
+    r.exit_status = 2;
+    r.text = one_line("ldm-node: " + bad.message);
+  }
+  return r;
+}
+
+}  // namespace ldm::node

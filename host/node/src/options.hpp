@@ -1,0 +1,32 @@
+// ldm-node's command line: CLI11 collects the flags as text; the checks turn them into Options,
+// or a help text, or the one-line message that names what is wrong.
+#pragma once
+
+#include <cstdint>
+#include <optional>
+#include <string>
+
+namespace ldm::node {
+
+struct Options {
+  std::string interface;
+  std::optional<int> node;  // --node: overrides the params file's node_id
+  std::string plant_file;   // empty: the default plant
+  std::string params_file;  // empty: no store (SaveParams fails), defaults
+  std::optional<std::uint32_t> tick_us;
+  std::optional<double> duration_s;
+  std::string state_out;  // empty: none
+  bool quiet = false;
+};
+
+struct ParseResult {
+  // -1: run with `options`; 0: print `text` on stdout and exit 0 (--help, --version); 2: print
+  // `text` (one line, "ldm-node: ...") on stderr and exit 2.
+  int exit_status = -1;
+  std::string text;
+  Options options;
+};
+
+ParseResult parse(int argc, const char* const* argv);
+
+}  // namespace ldm::node
