@@ -374,7 +374,8 @@ TEST(CanNode, AFullPortLosesNoAnswerAndKeepsOneHeartbeat) {
   EXPECT_EQ(r.take<ParamValue>().size(), 5u);
   EXPECT_EQ(r.take<Heartbeat>().size(), 1u);
   EXPECT_EQ(r.node.counters().tx_dropped, 0u);
-  for (int i = 0; i < 15; ++i) r.send(GetParam{static_cast<std::uint16_t>(Param::node_id)});  // the ring holds 15
+  for (int i = 0; i < 15; ++i)
+    r.send(GetParam{static_cast<std::uint16_t>(Param::node_id)});  // the ring holds 15
   r.tick(1);
   EXPECT_EQ(r.take<ParamValue>().size(), 15u);
   EXPECT_EQ(r.node.counters().rx_overruns, 0u);
