@@ -3,15 +3,18 @@
 add_subdirectory(${LDM_BOARD})
 
 # The firmware application for the board (boards/common/app_main.cpp); the bluepill's images are
-# held to the budgets: flash <= 16 KiB, static RAM (data + bss) <= 4 KiB.
+# held to the budgets: flash <= 16 KiB, static RAM (data + bss) <= 4 KiB. The application images
+# (ldm-app-*) carry the CAN node, SLCAN and the USART besides (about 21,600 bytes; the protocol's
+# table stays out of them, see can_protocol.hpp): flash <= 24 KiB for them, of the part's 64.
 if(LDM_BOARD STREQUAL "bluepill-f103")
   set(budget MAX_FLASH 16384 MAX_RAM 4096)
+  set(app_budget MAX_FLASH 24576 MAX_RAM 4096)
 endif()
-ldm_add_image(ldm-app-${LDM_BOARD} BOARD ${LDM_BOARD} SOURCES common/app_main.cpp ${budget})
+ldm_add_image(ldm-app-${LDM_BOARD} BOARD ${LDM_BOARD} SOURCES common/app_main.cpp ${app_budget})
 # The same application playing a built-in demo sequence (a bench check without a host).
 ldm_add_image(ldm-demo-${LDM_BOARD} BOARD ${LDM_BOARD} SOURCES common/app_main.cpp ${budget})
 target_compile_definitions(ldm-demo-${LDM_BOARD} PRIVATE LDM_DEMO_SEQUENCE=1)
 # The bluepill's other bridge style, IN1/IN2 drivers (boards/bluepill-f103/README.md).
 if(LDM_BOARD STREQUAL "bluepill-f103")
-  ldm_add_image(ldm-app-bluepill-f103-in1in2 BOARD bluepill-f103-in1in2 SOURCES common/app_main.cpp ${budget})
+  ldm_add_image(ldm-app-bluepill-f103-in1in2 BOARD bluepill-f103-in1in2 SOURCES common/app_main.cpp ${app_budget})
 endif()

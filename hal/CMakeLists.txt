@@ -23,3 +23,9 @@ if(NOT CMAKE_CROSSCOMPILING)
   target_include_directories(ldm_hal_linux PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/linux/include)
   target_link_libraries(ldm_hal_linux PUBLIC ldm_hal)
 endif()
+
+if(NOT CMAKE_CROSSCOMPILING)
+  # An SLCAN adapter on a serial line (or a pty) as a hal::CanPort; its lines are
+  # ldm/hal/slcan.hpp, shared with the boards' serial-line CAN.
+  target_sources(ldm_hal_linux PRIVATE linux/src/slcan_serial.cpp)
+endif()

@@ -2,4 +2,6 @@
 add_subdirectory(plant)
 add_subdirectory(analysis)
 add_subdirectory(sim)
+add_subdirectory(can)
 add_subdirectory(node)
+add_subdirectory(ctl)

@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
 # Builds everything and runs every test, warnings as errors: the formatting check; the release
-# build of the tools and benchmarks with its tests; the sanitizer build (ASan + UBSan) with the
-# same tests; the ThreadSanitizer build of the concurrency tests; then the firmware images: the
-# bluepill images built (size budgets checked), the QEMU boards (netduino2, netduinoplus2)
-# built and tested.
+# build of the tools and benchmarks with its tests (the CAN tests on vcan in user-mode Linux
+# among them); the sanitizer build (ASan + UBSan) with the same tests; the ThreadSanitizer build
+# of the concurrency tests; the CAN fuzzer for 60 s; then the firmware images: the bluepill
+# images built (size budgets checked), the QEMU boards (netduino2, netduinoplus2) built and
+# tested (the SLCAN session on the serial line among them).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup-debian.sh
@@ -19,6 +20,7 @@ ctest --preset asan -j "$jobs"
 cmake --preset tsan "$werror" >/dev/null
 cmake --build --preset tsan -j "$jobs"
 ctest --preset tsan
+scripts/fuzz.sh 60   # libFuzzer on the CAN node and codec (clang, ASan + UBSan): >= 1,000,000 executions
 cmake --preset bluepill-f103 "$werror" >/dev/null
 cmake --build --preset bluepill-f103 -j "$jobs"
 for board in netduino2 netduinoplus2; do

@@ -62,6 +62,21 @@ void force_bridge_off() noexcept {
   if (g_bridge_configured) PwmTimer::stop_outputs();
 }
 
+void init_serial_pins() noexcept {
+  namespace u = hal::stm32::usart;
+  enable_gpio_clocks();  // A, B
+  f1::RccRegisters& rcc = f1::rcc();
+  rcc.APB2ENR = rcc.APB2ENR | u::F1_RCC_APB2ENR_USART1EN | (kIn1In2 ? u::F1_RCC_APB2ENR_AFIOEN : 0u);
+  (void)rcc.APB2ENR;  // read back: the clocks are on before the first access
+  if constexpr (kIn1In2) {
+    hal::stm32::Reg& mapr = hal::stm32::block_at<hal::stm32::Reg>(u::F1_AFIO_MAPR_ADDR);
+    // SWJ_CFG is write-only (reads undefined): written 0, full SWJ as at reset, so SWD stays on.
+    mapr = (mapr & ~u::F1_AFIO_MAPR_SWJ_CFG_MASK) | u::F1_AFIO_MAPR_USART1_REMAP;
+  }
+  SerialTxPin::configure_alternate();
+  SerialRxPin::configure(f1::CNF_INPUT_FLOATING | f1::MODE_INPUT);
+}
+
 hal::stm32::ResetFlags take_reset_flags() noexcept {
   f1::RccRegisters& rcc = f1::rcc();
   const std::uint32_t csr = rcc.CSR;

@@ -13,6 +13,7 @@
 #include "ldm/hal/stm32/pwm_dir_bridge.hpp"
 #include "ldm/hal/stm32/reset_flags.hpp"
 #include "ldm/hal/stm32/systick_tick.hpp"
+#include "ldm/hal/stm32/usart.hpp"
 
 #ifndef LDM_BLUEPILL_IN1IN2
 #define LDM_BLUEPILL_IN1IN2 0
@@ -67,6 +68,15 @@ static_assert(hal::HBridge<Bridge>);
 using Watchdog = hal::stm32::Iwdg<40'000, 100>;
 static_assert(hal::Watchdog<Watchdog>);
 
+// The serial line to the host (SLCAN, boards/common/serial_line.hpp): USART1 on APB2 (72 MHz).
+// PWM + DIR: TX PA9, RX PA10. IN1/IN2, where PA9 is IN2: remapped (AFIO) to TX PB6, RX PB7.
+using SerialRegisters = hal::stm32::F1Usart1;
+inline constexpr std::uint32_t kSerialBusHz = 72'000'000;
+using SerialTxPin = std::conditional_t<kIn1In2, hal::stm32::f1::Pin<hal::stm32::f1::GPIOB_BASE, 6>,
+                                       hal::stm32::f1::Pin<hal::stm32::f1::GPIOA_BASE, 9>>;
+using SerialRxPin = std::conditional_t<kIn1In2, hal::stm32::f1::Pin<hal::stm32::f1::GPIOB_BASE, 7>,
+                                       hal::stm32::f1::Pin<hal::stm32::f1::GPIOA_BASE, 10>>;
+
 using TickSource = hal::stm32::SysTickSource;
 
 // Pins and TIM1 configured, bridge off (safe) when this returns; TIM1 frozen (outputs low) while
@@ -80,6 +90,9 @@ void start_tick(void (*handler)() noexcept) noexcept;
 void drive_bridge_pins_low() noexcept;
 // The pins as above and TIM1's outputs stopped (MOE off): for fault handlers.
 void force_bridge_off() noexcept;
+// USART1's clock on (and its remap for IN1/IN2), its TX and RX pins handed to it: before the
+// USART's init().
+void init_serial_pins() noexcept;
 // The reset flags (RCC_CSR) of the last reset, cleared (RMVF) for the next one.
 hal::stm32::ResetFlags take_reset_flags() noexcept;
 

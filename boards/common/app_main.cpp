@@ -3,7 +3,8 @@
 // loop, watchdog on. After a watchdog reset or a processor fault it starts latched in the fault
 // state with that reason, and plays nothing until a clear command. Built with
 // LDM_DEMO_SEQUENCE=1 (the ldm-demo-<board> image) it plays a built-in demo sequence; the
-// image a board is flashed with waits for commands (CAN: the next issue).
+// image a board is flashed with takes its commands over SLCAN on USART1 (serial_line.hpp,
+// serial_node.hpp): the CAN node (ldm/can_node.hpp) in front of the application.
 #include <array>
 
 #include "application.hpp"
@@ -13,6 +14,13 @@
 #ifndef LDM_DEMO_SEQUENCE
 #define LDM_DEMO_SEQUENCE 0
 #endif
+#if !LDM_DEMO_SEQUENCE
+#include "ldm/can_node.hpp"
+#include "node_params.hpp"
+#include "serial_line.hpp"
+#include "serial_node.hpp"
+#endif
+
 // 1: run even when the PLL did not lock (QEMU models no RCC). On hardware the tick would then
 // run slow and every profile with it, so by default the image stays in the safe state.
 #ifndef LDM_ALLOW_HSI
@@ -41,9 +49,17 @@ void demo_tick() noexcept {
   board::g_application->play_sequence(kDemo);
   board::application_tick();
 }
+#else
+// Parameters are not saved on the boards yet: SaveParams answers save_failed.
+using AppNode = can::Node<board::Application, can::NoParamStore>;
+using AppSerial = board::SerialNode<board::Application, AppNode, board::SerialUsart>;
 #endif
 
 }  // namespace
+
+#if !LDM_DEMO_SEQUENCE
+extern "C" void USART1_IRQHandler() noexcept { ldm::board::g_serial_usart.on_interrupt(); }
+#endif
 
 // For a debugger: how the clocks came up (bounded waits; a missing crystal leaves the HSI).
 ldm::board::ClockReport g_clock_report{};
@@ -63,8 +79,15 @@ int main() {
   app.start(cause);  // watchdog or fault reset: latched in the fault state with its reason
 #if LDM_DEMO_SEQUENCE
   board::start_tick(demo_tick);
-#else
-  board::start_tick(board::application_tick);
-#endif
   for (;;) app.poll();
+#else
+  static can::NoParamStore store;
+  constexpr can::NodeParams params =
+      board::default_node_params(board::kTickUs, board::application_config().limit);
+  static AppNode node{app, params, store};
+  static AppSerial serial{app, node, board::g_serial_usart};
+  board::start_serial_line();
+  board::start_tick(board::application_tick);
+  for (;;) serial.poll();  // the serial line, the node, then the App's planning
+#endif
 }

@@ -5,10 +5,15 @@
 #include <cstddef>
 #include <cstdint>
 
+#include "ldm/hal/stm32/usart.hpp"
+
 extern "C" {
 [[noreturn]] void Reset_Handler() noexcept;
 [[noreturn]] void Default_Handler() noexcept;
 void SysTick_Handler() noexcept;
+// USART1, the serial line to the host (IRQ 37 on the F103, F205 and F405). Weak in handlers.cpp:
+// Default_Handler (an unexpected interrupt) unless the image defines it.
+void USART1_IRQHandler() noexcept;
 // Called by Default_Handler with the exception number (IPSR) after the bridge is off and the
 // fault record written, before it resets the MCU. Weak and empty here; test images override it
 // to report the fault (and exit, or return to let the reset happen).
@@ -40,9 +45,10 @@ struct VectorTable {
   Handler irq[IrqCount];
 };
 
-// Every entry Default_Handler except Reset and SysTick (the scheduler tick).
+// Every entry Default_Handler except Reset, SysTick (the scheduler tick) and USART1.
 template <std::size_t IrqCount>
 constexpr VectorTable<IrqCount> make_vector_table() {
+  static_assert(IrqCount > hal::stm32::usart::IRQ_USART1);
   VectorTable<IrqCount> t{};
   t.initial_sp = _estack;
   for (Handler& h : t.system) h = Default_Handler;
@@ -51,6 +57,7 @@ constexpr VectorTable<IrqCount> make_vector_table() {
   t.system[12] = nullptr;                                           // reserved, 13
   t.system[14] = SysTick_Handler;                                   // exception 15
   for (Handler& h : t.irq) h = Default_Handler;
+  t.irq[hal::stm32::usart::IRQ_USART1] = USART1_IRQHandler;
   return t;
 }
 

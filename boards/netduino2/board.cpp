@@ -58,6 +58,15 @@ void force_bridge_off() noexcept {
   if (g_bridge_configured) PwmTimer::stop_outputs();
 }
 
+void init_serial_pins() noexcept {
+  f2f4::RccRegisters& rcc = f2f4::rcc();
+  rcc.AHB1ENR = rcc.AHB1ENR | f2f4::ahb1enr_gpioen(0);  // A
+  rcc.APB2ENR = rcc.APB2ENR | hal::stm32::usart::F2F4_RCC_APB2ENR_USART1EN;
+  (void)rcc.APB2ENR;  // read back: the clocks are on before the first access
+  SerialTxPin::configure_alternate(hal::stm32::usart::kAfUsart1);
+  SerialRxPin::configure_alternate(hal::stm32::usart::kAfUsart1);
+}
+
 hal::stm32::ResetFlags take_reset_flags() noexcept {
   f2f4::RccRegisters& rcc = f2f4::rcc();
   const std::uint32_t csr = rcc.CSR;

@@ -11,6 +11,7 @@
 #include "ldm/hal/stm32/pwm_dir_bridge.hpp"
 #include "ldm/hal/stm32/reset_flags.hpp"
 #include "ldm/hal/stm32/systick_tick.hpp"
+#include "ldm/hal/stm32/usart.hpp"
 
 namespace ldm::board {
 
@@ -53,6 +54,13 @@ static_assert(hal::HBridge<Bridge>);
 using Watchdog = hal::stm32::Iwdg<32'000, 100>;
 static_assert(hal::Watchdog<Watchdog>);
 
+// The serial line to the host (SLCAN, boards/common/serial_line.hpp): USART1 on APB2
+// (60 MHz = HCLK / 2), TX PA9 and RX PA10 (AF7). QEMU connects its first -serial to it.
+using SerialRegisters = hal::stm32::F2F4Usart1;
+inline constexpr std::uint32_t kSerialBusHz = 60'000'000;
+using SerialTxPin = hal::stm32::f2f4::Pin<hal::stm32::f2f4::GPIOA_BASE, 9>;
+using SerialRxPin = hal::stm32::f2f4::Pin<hal::stm32::f2f4::GPIOA_BASE, 10>;
+
 using TickSource = hal::stm32::SysTickSource;
 // TIM2, free-running: one count per instruction under QEMU -icount shift=0 (timer clocks on
 // hardware, 60 MHz).
@@ -69,6 +77,8 @@ void start_cycle_counter() noexcept;
 void drive_bridge_pins_low() noexcept;
 // The pins as above and TIM3's compare 0, loaded at once: for fault handlers.
 void force_bridge_off() noexcept;
+// USART1's clock on, and PA9 / PA10 handed to it: before the USART's init().
+void init_serial_pins() noexcept;
 // The reset flags (RCC_CSR) of the last reset, cleared (RMVF) for the next one. QEMU: none set.
 hal::stm32::ResetFlags take_reset_flags() noexcept;
 

@@ -46,3 +46,33 @@ target_link_libraries(ldm-trace-host PRIVATE ldm_firmware ldm_hal_fake)
 ldm_add_test(test_can_node
   SOURCES test_can_node.cpp
   LIBS ldm_firmware ldm_hal_fake ldm_plant)
+
+# The CAN protocol's table, codec and DBC: consistency, round trips, bit-exact frames, the
+# committed docs/can/ldm.dbc against the generator and read back by an independent reader, and
+# docs/can/protocol.md's tables and examples (played to a node with the boards' calibration).
+ldm_add_test(test_can_codec SOURCES test_can_codec.cpp LIBS ldm_firmware ldm_hal_fake ldm_can_host)
+target_include_directories(test_can_codec PRIVATE ${PROJECT_SOURCE_DIR}/tests/common ${PROJECT_SOURCE_DIR}/boards/common)
+target_compile_definitions(test_can_codec PRIVATE LDM_SOURCE_DIR="${PROJECT_SOURCE_DIR}" LDM_CAN_DBC_EXE="$<TARGET_FILE:ldm-can-dbc>")
+add_dependencies(test_can_codec ldm-can-dbc)
+
+# SLCAN (slcan.hpp): frames through the encoder and the parser, malformed lines, the adapter's
+# answers. The same source is compiled again freestanding with no floating-point registers (its
+# LDM_SLCAN_FREESTANDING_CHECK block): the header runs on a board's USART.
+ldm_add_test(test_slcan SOURCES test_slcan.cpp LIBS ldm_firmware)
+add_library(slcan_freestanding_check OBJECT test_slcan.cpp)
+target_compile_definitions(slcan_freestanding_check PRIVATE LDM_SLCAN_FREESTANDING_CHECK)
+target_link_libraries(slcan_freestanding_check PRIVATE ldm_firmware)
+target_compile_options(slcan_freestanding_check PRIVATE
+  -ffreestanding -fno-exceptions -fno-rtti $<$<STREQUAL:${CMAKE_SYSTEM_PROCESSOR},x86_64>:-mgeneral-regs-only>)
+add_dependencies(test_slcan slcan_freestanding_check)
+
+# The host half of the SLCAN session under QEMU (tests/qemu/slcan_session.cpp): drives the
+# session image over its serial line, then replays the frames it received through the fake
+# bridge. The board presets' ctest runs it (tests/qemu/CMakeLists.txt).
+add_executable(ldm-slcan-session ${PROJECT_SOURCE_DIR}/tests/qemu/slcan_session.cpp)
+target_include_directories(ldm-slcan-session PRIVATE ${PROJECT_SOURCE_DIR}/tests/common ${PROJECT_SOURCE_DIR}/boards/common)
+target_link_libraries(ldm-slcan-session PRIVATE ldm_firmware ldm_hal_fake)
+
+# The serial line in front of the node (boards/common/serial_node.hpp) over a fake USART.
+ldm_add_test(test_serial_node SOURCES test_serial_node.cpp LIBS ldm_firmware ldm_hal_fake)
+target_include_directories(test_serial_node PRIVATE ${PROJECT_SOURCE_DIR}/boards/common)

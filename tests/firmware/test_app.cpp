@@ -279,7 +279,10 @@ TEST(App, UnholdableTargetIsRefusedWithTheReasonAndTheHoldStays) {
   ASSERT_EQ(refused.size(), 1u);
   EXPECT_EQ(refused[0].reason, Reject::plan_failed);
   EXPECT_EQ(refused[0].plan_error, PlanError::target_not_holdable);
-  EXPECT_FALSE(st.move_done);  // the latest move was refused: not done
+  // The refused move does not count: the status stays that of the move that plays on (its
+  // target, done), so a host that reads it sees what the node does.
+  EXPECT_TRUE(st.move_done);
+  EXPECT_EQ(st.target.nm(), 5'000'000);
   EXPECT_NEAR(r.x_mm(), held, 1e-6);
 }
 

@@ -394,3 +394,38 @@ TEST(CanNode, AChangedPeriodTakesEffectAtOnce) {
 }
 
 }  // namespace
+
+namespace {
+
+// An e-stop is never refused: a data frame with the Estop id stops whatever its length.
+TEST(CanNode, EstopOfAnyLengthStops) {
+  Rig r;
+  r.send(Move{5000, 0});
+  r.tick(50);
+  ASSERT_NE(r.bridge.applied_duty(), 0.0);
+  r.raw(frame_id(kNode, Cmd::estop), {0x00, 0x11});
+  EXPECT_EQ(r.bridge.applied_duty(), 0.0);
+  r.tick(2);
+  EXPECT_TRUE(r.take<Error>().empty());
+  EXPECT_EQ(r.app.status().fault, Fault::external);
+}
+
+// A stage at the limit as the node reports it (duty_limit_pct_x100, rounded to 0.01 %) is taken,
+// clamped to the limit the scheduler holds; 0.01 % above it is refused.
+TEST(CanNode, AStageAtTheReportedLimitIsTaken) {
+  Rig r;
+  r.send(GetParam{static_cast<std::uint16_t>(Param::duty_limit_pct_x100)});
+  r.tick(1);
+  const auto limit = r.take<ParamValue>();
+  ASSERT_EQ(limit.size(), 1u);
+  const auto at = static_cast<std::int16_t>(limit[0].value);
+  r.send(Stages{0, 1, static_cast<std::int16_t>(at + 1), 0});
+  r.tick(5);
+  EXPECT_EQ(r.only_error().reason, Reason::out_of_range);
+  r.send(Stages{0, 1, at, 0});
+  r.tick(5000);
+  EXPECT_TRUE(r.take<Error>().empty());
+  EXPECT_NEAR(r.x_mm(), kGain * 0.6 * 1e3, 0.01);
+}
+
+}  // namespace

@@ -12,3 +12,6 @@ target_include_directories(test_start_cause PRIVATE ${LDM_STM32_INCLUDE} ${PROJE
 
 ldm_add_test(test_bxcan SOURCES test_bxcan.cpp LIBS ldm_hal)
 target_include_directories(test_bxcan PRIVATE ${LDM_STM32_INCLUDE})
+
+ldm_add_test(test_usart SOURCES test_usart.cpp LIBS ldm_hal)
+target_include_directories(test_usart PRIVATE ${LDM_STM32_INCLUDE})

@@ -6,3 +6,14 @@ ldm_add_test(test_plant SOURCES test_plant_ideal.cpp test_plant_full.cpp LIBS ld
 ldm_add_test(test_ldm_node SOURCES test_ldm_node.cpp LIBS ldm_node_params ldm_hal_fake)
 target_compile_definitions(test_ldm_node PRIVATE LDM_NODE_EXE="$<TARGET_FILE:ldm-node>")
 add_dependencies(test_ldm_node ldm-node)
+
+# ldmctl end to end over SLCAN on a pseudo-terminal: a fake adapter and node (can::Node, the App,
+# the exact plant) on the master side, the real ldmctl run by the CLI tests' runner on the slave
+# side; and the SlcanSerial port itself.
+find_package(nlohmann_json REQUIRED)
+ldm_add_test(test_ldmctl
+  SOURCES test_ldmctl.cpp ${PROJECT_SOURCE_DIR}/tests/sim/sim_cli.cpp
+  LIBS ldm_firmware ldm_hal_fake ldm_hal_linux ldm_plant nlohmann_json::nlohmann_json)
+target_include_directories(test_ldmctl PRIVATE ${PROJECT_SOURCE_DIR}/tests/sim)
+target_compile_definitions(test_ldmctl PRIVATE LDM_SIM_EXE="$<TARGET_FILE:ldmctl>")
+add_dependencies(test_ldmctl ldmctl)

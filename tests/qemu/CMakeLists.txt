@@ -1,6 +1,7 @@
 # Images ctest runs under QEMU (netduino2, netduinoplus2): the STM32 bridge backends driven
 # through the HBridge API with their timer registers read back, the TIM2 instruction counter, a
-# processor fault and the boot after it, the trace, and on netduino2 the budgets.
+# processor fault and the boot after it, the trace, the SLCAN session on the serial line, and on
+# netduino2 the budgets.
 # Pass or fail is the exit status (semihosting SYS_EXIT_EXTENDED); the output is for people.
 get_target_property(qemu_machine ldm_board_${LDM_BOARD} LDM_QEMU_MACHINE)
 if(NOT qemu_machine)
@@ -31,6 +32,19 @@ add_test(NAME ${LDM_BOARD}.trace_matches_host
                  -DMACHINE=${qemu_machine} -DIMAGE=$<TARGET_FILE:ldm-trace>
                  -P ${CMAKE_CURRENT_SOURCE_DIR}/compare_traces.cmake)
 set_tests_properties(${LDM_BOARD}.trace_matches_host PROPERTIES TIMEOUT 60 LABELS qemu)
+
+# The application's serial path end to end: ldm-slcan-session (host build, like ldm-trace-host)
+# starts QEMU with the session image, its USART1 on a Unix socket, speaks SLCAN to it (commands,
+# bad frames, heartbeats), then replays the frames the node was handed on the fake bridge and
+# requires the same bridge calls.
+ldm_add_image(ldm-slcan-session-image BOARD ${LDM_BOARD} SOURCES slcan_session_image.cpp)
+target_include_directories(ldm-slcan-session-image PRIVATE ${PROJECT_SOURCE_DIR}/tests/common)
+set(LDM_HOST_SLCAN_SESSION "${PROJECT_SOURCE_DIR}/build/bin/ldm-slcan-session" CACHE FILEPATH
+    "ldm-slcan-session from the host build (cmake --preset default && cmake --build --preset default)")
+add_test(NAME ${LDM_BOARD}.slcan_session
+         COMMAND ${CMAKE_COMMAND} -DHOST=${LDM_HOST_SLCAN_SESSION} -DMACHINE=${qemu_machine}
+                 -DIMAGE=$<TARGET_FILE:ldm-slcan-session-image> -P ${CMAKE_CURRENT_SOURCE_DIR}/slcan_session.cmake)
+set_tests_properties(${LDM_BOARD}.slcan_session PROPERTIES TIMEOUT 60 LABELS qemu)
 
 # Instruction budgets on the Cortex-M3 (netduino2, the bluepill's core).
 if(LDM_BOARD STREQUAL "netduino2")

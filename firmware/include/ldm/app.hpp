@@ -190,10 +190,16 @@ class App {
       case SchedulerState::fault: st.state = AppState::fault; break;
       case SchedulerState::running: st.state = sched_.in_hold() ? AppState::holding : AppState::moving; break;
     }
-    st.move_done = st.state == AppState::holding && current_valid_.load(std::memory_order_relaxed) != 0 &&
-                   sched_.active_command() == serial_.load(std::memory_order_relaxed);
+    // A latest command the main loop refused does not count: the target and the done flag are
+    // those of the last one planned, which plays on.
+    const std::uint32_t serial = serial_.load(std::memory_order_relaxed);
+    const bool refused = failed_serial_.load(std::memory_order_relaxed) == serial;
+    st.move_done =
+        st.state == AppState::holding && current_valid_.load(std::memory_order_relaxed) != 0 &&
+        sched_.active_command() == (refused ? planned_serial_.load(std::memory_order_relaxed) : serial);
     st.start_cause = start_cause_;
-    st.target = PositionNm{target_nm_.load(std::memory_order_relaxed)};
+    st.target = PositionNm{refused ? planned_target_nm_.load(std::memory_order_relaxed)
+                                   : target_nm_.load(std::memory_order_relaxed)};
     st.estimate = PositionNm{estimate_nm_.load(std::memory_order_relaxed)};
     st.applied = Duty::from_q16(applied_q16_.load(std::memory_order_relaxed));
     st.tick = sched_.next_tick().raw();
@@ -311,6 +317,8 @@ class App {
       return refuse_in_main(r, Reject::in_fault, PlanError{});
     last_plan_ = profile;
     last_plan_start_ = r.start;
+    planned_target_nm_.store(target.nm(), std::memory_order_relaxed);
+    planned_serial_.store(r.serial, std::memory_order_relaxed);
     plans_.store(plans_.load(std::memory_order_relaxed) + 1, std::memory_order_relaxed);
   }
 
@@ -403,8 +411,10 @@ class App {
   std::atomic<Reject> last_reject_{Reject::none};
   std::atomic<PlanError> last_plan_error_{};
   std::atomic<std::uint32_t> refusals_lost_{0};
-  std::atomic<std::uint32_t> failed_serial_{0};  // main loop -> tick: the last command refused there
-  std::atomic<std::uint8_t> resnap_{0};          // main loop -> tick: a snapshot was outdated
+  std::atomic<std::uint32_t> failed_serial_{0};     // main loop -> tick: the last command refused there
+  std::atomic<std::int32_t> planned_target_nm_{0};  // main loop: the last command planned
+  std::atomic<std::uint32_t> planned_serial_{0};
+  std::atomic<std::uint8_t> resnap_{0};  // main loop -> tick: a snapshot was outdated
 };
 
 }  // namespace ldm

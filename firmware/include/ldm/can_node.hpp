@@ -51,8 +51,19 @@ struct NodeParams {
     return nullptr;
   }
   constexpr std::int32_t get(Param p) const {
-    const std::int32_t* v = const_cast<NodeParams*>(this)->field(p);
-    return v == nullptr ? 0 : *v;
+    switch (p) {
+      case Param::omega_urad_s: return omega_urad_s;
+      case Param::zeta_ppm: return zeta_ppm;
+      case Param::gain_nm_per_duty: return gain_nm_per_duty;
+      case Param::duty_limit_pct_x100: return duty_limit_pct_x100;
+      case Param::tick_us: return tick_us;
+      case Param::watchdog_ms: return watchdog_ms;
+      case Param::heartbeat_ms: return heartbeat_ms;
+      case Param::status_ms: return status_ms;
+      case Param::node_id: return node_id;
+      case Param::saved: break;
+    }
+    return 0;
   }
   // Every value within its range.
   constexpr bool valid() const {
@@ -100,12 +111,16 @@ class Node {
   // `params` as loaded (or the board's defaults), valid() (the caller checks a loaded file); its
   // node_id is this node's until the next start, as are the calibration, the limit and the tick
   // (the App was built from them). A node id outside 1..63 is taken as 63 (never the broadcast).
+  static constexpr std::size_t kRxCapacity = RxSize - 1;  // frames between two polls
+
   Node(AppT& app, const NodeParams& params, Store& store)
       : app_{app},
         store_{store},
         params_{params},
         node_{static_cast<std::uint8_t>(params.node_id >= 1 && params.node_id <= kMaxNode ? params.node_id
-                                                                                          : kMaxNode)} {
+                                                                                          : kMaxNode)},
+        limit_centi_{
+            static_cast<std::int32_t>(fx::div_round(std::int64_t{app.limit().q16()} * 10'000, Duty::kOne))} {
     const std::uint32_t now = app_.status().tick;
     last_valid_ = now;
     apply_periods(now);
@@ -124,8 +139,8 @@ class Node {
       ignored_.fetch_add(1, std::memory_order_relaxed);
       return;
     }
-    if (command_of(f.id) == static_cast<std::uint8_t>(Cmd::estop) && !f.remote && f.len == 0)
-      app_.trip(Fault::external);
+    // An e-stop is never refused: any data frame with its id, whatever its length.
+    if (command_of(f.id) == static_cast<std::uint8_t>(Cmd::estop) && !f.remote) app_.trip(Fault::external);
     if (!rx_.push(f)) rx_overruns_.fetch_add(1, std::memory_order_relaxed);
   }
 
@@ -227,39 +242,49 @@ class Node {
     return (static_cast<std::uint32_t>(ms) * 1000u + tick_us / 2) / tick_us;
   }
 
+  // The command's flags come from the table at compile time (take<T>), so an image carries
+  // no table.
   void handle(const CanFrame& f) {
     ++received_;
     const std::uint8_t cmd = command_of(f.id);
     const bool broadcast = node_of(f.id) == kBroadcast;
-    const Message* m = message_of(cmd);
-    if (m == nullptr || m->sender != Sender::host) {
-      if (f.remote && m != nullptr && m->remote) return answer_remote(m->cmd, broadcast);
-      return error(cmd, Reason::unknown_command, cmd);
-    }
-    if (f.remote) return error(cmd, Reason::unsupported, 0);
-    if (broadcast && !m->broadcast) return error(cmd, Reason::not_broadcast, 0);
-    switch (m->cmd) {
+    switch (static_cast<Cmd>(cmd)) {
       case Cmd::estop:
-        return take<Estop>(f, [&](const Estop&) { submit_kind(CommandKind::estop, Cmd::estop); });
+        if (f.remote) return error(Cmd::estop, Reason::unsupported, 0);
+        last_valid_ = app_.status().tick;  // any length: the payload is ignored
+        return submit_kind(CommandKind::estop, Cmd::estop);
       case Cmd::clear_fault:
-        return take<ClearFault>(f, [&](const ClearFault&) {
+        return take<ClearFault>(f, broadcast, [&](const ClearFault&) {
           upload_.count = 0;
           submit_kind(CommandKind::clear_fault, Cmd::clear_fault);
         });
-      case Cmd::stop: return take<Stop>(f, [&](const Stop&) { stop(); });
-      case Cmd::move: return take<Move>(f, [&](const Move& mv) { move(mv); });
-      case Cmd::paper_times: return take<PaperTimes>(f, [&](const PaperTimes& t) { times_ = t; });
-      case Cmd::stages: return take<Stages>(f, [&](const Stages& s) { stage(s); });
-      case Cmd::get_param: return take<GetParam>(f, [&](const GetParam& g) { get(g.param); });
-      case Cmd::set_param: return take<SetParam>(f, [&](const SetParam& s) { set(s); });
-      case Cmd::save_params: return take<SaveParams>(f, [&](const SaveParams&) { save(); });
-      default: return error(cmd, Reason::unknown_command, cmd);
+      case Cmd::stop: return take<Stop>(f, broadcast, [&](const Stop&) { stop(); });
+      case Cmd::move: return take<Move>(f, broadcast, [&](const Move& mv) { move(mv); });
+      case Cmd::paper_times: return take<PaperTimes>(f, broadcast, [&](const PaperTimes& t) { times_ = t; });
+      case Cmd::stages: return take<Stages>(f, broadcast, [&](const Stages& s) { stage(s); });
+      case Cmd::get_param: return take<GetParam>(f, broadcast, [&](const GetParam& g) { get(g.param); });
+      case Cmd::set_param: return take<SetParam>(f, broadcast, [&](const SetParam& s) { set(s); });
+      case Cmd::save_params: return take<SaveParams>(f, broadcast, [&](const SaveParams&) { save(); });
+      case Cmd::heartbeat:
+      case Cmd::status:
+        // Node-to-host messages: a remote frame asks for one.
+        if (f.remote) return answer_remote(static_cast<Cmd>(cmd), broadcast);
+        break;
+      case Cmd::error:
+      case Cmd::param_value: break;
     }
+    return error(cmd, Reason::unknown_command, cmd);
   }
 
-  // Decodes a valid frame (feeding the watchdog) and acts on it, or answers why not.
+  // Checks a frame of a host-to-node command (not a remote frame; from the broadcast only if the
+  // command is taken from it), decodes it (feeding the watchdog) and acts on it, or answers why
+  // not.
   template <class T, class F>
-  void take(const CanFrame& f, F&& act) {
+  void take(const CanFrame& f, bool broadcast, F&& act) {
+    constexpr Message m = message_of(T::kCmd);
+    static_assert(m.sender == Sender::host);
+    if (f.remote) return error(T::kCmd, Reason::unsupported, 0);
+    if (broadcast && !m.broadcast) return error(T::kCmd, Reason::not_broadcast, 0);
     const Decoded<T> d = decode<T>(f);
     if (d.reason == Reason::wrong_length) return error(T::kCmd, d.reason, f.len);
     if (!d.ok()) return error(T::kCmd, d.reason, d.bad);
@@ -294,7 +319,7 @@ class Node {
 
   Ticks ticks_of_us(std::uint32_t us) const {
     const std::uint32_t tick_us = app_.model().spec().tick_us;
-    return Ticks{static_cast<std::uint32_t>((std::uint64_t{us} + tick_us / 2) / tick_us)};
+    return Ticks{static_cast<std::uint32_t>(fx::udiv64(std::uint64_t{us} + tick_us / 2, tick_us))};
   }
 
   void move(const Move& mv) {
@@ -328,9 +353,11 @@ class Node {
       return error(Cmd::stages, Reason::profile_incomplete, expected);
     }
     const bool last = s.index + 1 == s.count;
-    const Duty duty = Duty::from_centi_pct(s.duty_pct_x100);
+    // Within the limit as the node reports it (duty_limit_pct_x100, rounded to 0.01 %), then
+    // clamped to the limit the scheduler holds.
+    const Duty duty = Duty::from_centi_pct(s.duty_pct_x100).clamped(app_.limit());
     const Ticks length = last ? Ticks{0} : ticks_of_us(s.duration_us);
-    if (duty.magnitude() > app_.limit()) {
+    if ((s.duty_pct_x100 < 0 ? -s.duty_pct_x100 : s.duty_pct_x100) > limit_centi_) {
       upload_.count = 0;
       return error(Cmd::stages, Reason::out_of_range, 2);
     }
@@ -347,16 +374,16 @@ class Node {
   }
 
   void get(std::uint16_t id) {
-    const ParamInfo* info = find_param(id);
-    if (info == nullptr) return error(Cmd::get_param, Reason::unknown_param, id);
-    send(encode(node_, ParamValue{id, params_.get(info->id)}));
+    ParamLimits p;
+    if (!param_limits(id, p)) return error(Cmd::get_param, Reason::unknown_param, id);
+    send(encode(node_, ParamValue{id, params_.get(p.id)}));
   }
   void set(const SetParam& s) {
-    const ParamInfo* info = find_param(s.param);
-    if (info == nullptr) return error(Cmd::set_param, Reason::unknown_param, s.param);
-    if (s.value < info->min || s.value > info->max) return error(Cmd::set_param, Reason::out_of_range, 1);
-    *params_.field(info->id) = s.value;
-    if (info->applies_now) apply_periods(app_.status().tick);
+    ParamLimits p;
+    if (!param_limits(s.param, p)) return error(Cmd::set_param, Reason::unknown_param, s.param);
+    if (s.value < p.min || s.value > p.max) return error(Cmd::set_param, Reason::out_of_range, 1);
+    *params_.field(p.id) = s.value;
+    if (p.applies_now) apply_periods(app_.status().tick);
     send(encode(node_, ParamValue{s.param, s.value}));
   }
   void save() {
@@ -368,6 +395,7 @@ class Node {
   void answer_remote(Cmd cmd, bool broadcast) {
     if (broadcast) return error(static_cast<std::uint8_t>(cmd), Reason::not_broadcast, 0);
     const ldm::Status st = app_.status();
+    last_valid_ = st.tick;  // a host that asks is alive: the watchdog is fed
     send(cmd == Cmd::status ? status_frame(st) : heartbeat(st));
   }
 
@@ -431,6 +459,7 @@ class Node {
   Store& store_;
   NodeParams params_;
   const std::uint8_t node_;
+  const std::int32_t limit_centi_;  // the running limit in 0.01 %
   std::uint32_t watchdog_ticks_ = 0, heartbeat_ticks_ = 0, status_ticks_ = 0;
   std::uint32_t last_valid_ = 0, next_heartbeat_ = 0, next_status_ = 0;
   std::uint8_t seq_ = 0;

@@ -2,7 +2,7 @@
 // 11-bit identifiers `node << 5 | command` (nodes 1..63, node 0 the broadcast), little-endian
 // signals in integer units. One table, kMessages, describes every message and its signals; the
 // codec below packs and unpacks through it, and the DBC is generated from it (host/can/dbc.cpp)
-// and checked against it (tests/can/test_can_codec.cpp), so the three cannot drift apart.
+// and checked against it (tests/firmware/test_can_codec.cpp), so the three cannot drift apart.
 //
 // Integer-only, no heap. Typed encode/decode evaluate the table at compile time (the message is
 // a template argument), so an image carries no table and no names, only the shifts.
@@ -11,6 +11,7 @@
 #include <array>
 #include <cstdint>
 #include <span>
+#include <utility>
 
 #include "ldm/expected.hpp"
 #include "ldm/fixed.hpp"
@@ -226,7 +227,7 @@ inline constexpr std::array<Message, 13> kMessages{{
        {"move_done", 16, 1, false, 0, 1, ""},
        {"seq", 24, 8, false, 0, 255, ""}}},
      "Every heartbeat_ms (default 100 ms): the node's state, its fault latch, whether the latest "
-     "move plays its hold, and a counter"},
+     "move plays its hold stage (for the optimal profile: at rest on the target), and a counter"},
     {"Estop",
      Cmd::estop,
      Sender::host,
@@ -518,7 +519,7 @@ struct SaveParams {
 };
 struct Status {
   static constexpr Cmd kCmd = Cmd::status;
-  std::int32_t position_um = 0;  // saturated to 24 bits (|x| < 2^30 nm fits)
+  std::int32_t position_um = 0;  // |x| < 2^30 nm: always fits the 24 bits
   std::int32_t target_um = 0;
   std::int16_t duty_pct_x100 = 0;
   constexpr Values to_values() const { return {position_um, target_um, duty_pct_x100}; }
@@ -528,15 +529,59 @@ struct Status {
   }
 };
 
+namespace detail {
+// The typed path: each signal's layout is a constant of the template, so the shifts and masks
+// fold into the code and no table (nor any name) reaches an image.
+// (Constant shifts here: the compiler emits them inline.)
+template <Cmd C, std::size_t I>
+constexpr std::uint64_t put(std::int64_t v) {
+  constexpr Signal s = message_of(C).signals[I];
+  constexpr std::uint64_t mask = (std::uint64_t{1} << s.bits) - 1;
+  return (static_cast<std::uint64_t>(v) & mask) << s.start;
+}
+template <Cmd C, std::size_t I>
+constexpr std::int64_t get(std::uint64_t w) {
+  constexpr Signal s = message_of(C).signals[I];
+  constexpr std::uint64_t mask = (std::uint64_t{1} << s.bits) - 1;
+  const std::uint64_t raw = (w >> s.start) & mask;
+  if (s.is_signed && (raw >> (s.bits - 1)) != 0) return static_cast<std::int64_t>(raw | ~mask);
+  return static_cast<std::int64_t>(raw);
+}
+template <Cmd C, std::size_t I>
+constexpr bool in_range(std::int64_t v) {
+  constexpr Signal s = message_of(C).signals[I];
+  return v >= s.min && v <= s.max;
+}
+template <Cmd C, std::size_t... I>
+constexpr std::uint64_t pack_word(const Values& v, std::index_sequence<I...>) {
+  (void)v;
+  return (std::uint64_t{0} | ... | put<C, I>(v[I]));
+}
+template <Cmd C, std::size_t... I>
+constexpr void unpack_word(std::uint64_t w, Values& v, std::uint8_t& bad, std::index_sequence<I...>) {
+  (void)w;  // (a message without signals)
+  ((v[I] = get<C, I>(w)), ...);
+  bad = kMaxSignals;
+  ((bad == kMaxSignals && !in_range<C, I>(v[I]) ? (bad = static_cast<std::uint8_t>(I), 0) : 0), ...);
+}
+}  // namespace detail
+
 // The frame of a typed message for `node`.
 template <class T>
 constexpr CanFrame encode(std::uint8_t node, const T& msg) {
-  constexpr const Message& m = message_of(T::kCmd);
-  return pack(m, node, msg.to_values());
+  constexpr Message m = message_of(T::kCmd);
+  CanFrame f;
+  f.id = frame_id(node, T::kCmd);
+  f.len = m.len;
+  const std::uint64_t w =
+      detail::pack_word<T::kCmd>(msg.to_values(), std::make_index_sequence<m.signal_count>{});
+  for (unsigned i = 0; i < m.len; ++i) f.data[i] = static_cast<std::uint8_t>(w >> (8 * i));
+  return f;
 }
 
 // A typed message from a frame whose command is T's (the caller dispatched on command_of()):
-// wrong_length or out_of_range (with the signal's index) when it is not a valid one.
+// wrong_length or out_of_range (with the signal's index) when it is not a valid one. The same
+// checks as unpack() (a test holds the two equal).
 template <class T>
 struct Decoded {
   Reason reason = Reason::none;
@@ -546,13 +591,44 @@ struct Decoded {
 };
 template <class T>
 constexpr Decoded<T> decode(const CanFrame& f) {
-  constexpr const Message& m = message_of(T::kCmd);
-  const Unpacked u = unpack(m, f);
+  constexpr Message m = message_of(T::kCmd);
   Decoded<T> d;
-  d.reason = u.reason;
-  d.bad = u.bad;
-  if (u.reason == Reason::none) d.msg = T::from_values(u.values);
+  if (f.len != m.len) {
+    d.reason = Reason::wrong_length;
+    return d;
+  }
+  Values v{};
+  std::uint8_t bad = kMaxSignals;
+  detail::unpack_word<T::kCmd>(payload_word(f), v, bad, std::make_index_sequence<m.signal_count>{});
+  if (bad != kMaxSignals) {
+    d.reason = Reason::out_of_range;
+    d.bad = bad;
+    return d;
+  }
+  d.msg = T::from_values(v);
   return d;
+}
+
+// A parameter's range and when it applies, by number, without the table: false for a number
+// that names none (param 0 included).
+struct ParamLimits {
+  Param id{};
+  std::int32_t min = 0;
+  std::int32_t max = 0;
+  bool applies_now = false;
+};
+namespace detail {
+template <std::size_t... I>
+constexpr bool param_limits(std::uint16_t id, ParamLimits& out, std::index_sequence<I...>) {
+  return (
+      (id == static_cast<std::uint16_t>(kParams[I].id)
+           ? (out = ParamLimits{kParams[I].id, kParams[I].min, kParams[I].max, kParams[I].applies_now}, true)
+           : false) ||
+      ...);
+}
+}  // namespace detail
+constexpr bool param_limits(std::uint16_t id, ParamLimits& out) {
+  return detail::param_limits(id, out, std::make_index_sequence<kParams.size()>{});
 }
 
 }  // namespace ldm::can

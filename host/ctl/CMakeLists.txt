@@ -1,0 +1,12 @@
+# ldmctl: the command-line client of the CAN protocol, over SocketCAN or an SLCAN adapter.
+find_package(CLI11 CONFIG REQUIRED)
+find_package(nlohmann_json REQUIRED)
+
+add_executable(ldmctl
+  src/main.cpp
+  src/options.cpp
+  src/decode.cpp
+  src/bus.cpp
+  src/commands.cpp)
+target_link_libraries(ldmctl PRIVATE ldm_firmware ldm_hal_linux CLI11::CLI11 nlohmann_json::nlohmann_json)
+target_compile_definitions(ldmctl PRIVATE LDM_VERSION="${PROJECT_VERSION}")
