@@ -5,7 +5,8 @@ add_subdirectory(${LDM_BOARD})
 # The firmware application for the board (boards/common/app_main.cpp); the bluepill's images are
 # held to the budgets: flash <= 16 KiB, static RAM (data + bss) <= 4 KiB. The application images
 # (ldm-app-*) carry the CAN node, SLCAN and the USART besides (about 21,600 bytes; the protocol's
-# table stays out of them, see can_protocol.hpp): flash <= 24 KiB for them, of the part's 64.
+# table stays out of them, see can_protocol.hpp), or the node and bxCAN (ldm-app-can-*, about
+# 20,000): flash <= 24 KiB for them, of the part's 64.
 if(LDM_BOARD STREQUAL "bluepill-f103")
   set(budget MAX_FLASH 16384 MAX_RAM 4096)
   set(app_budget MAX_FLASH 24576 MAX_RAM 4096)
@@ -17,4 +18,13 @@ target_compile_definitions(ldm-demo-${LDM_BOARD} PRIVATE LDM_DEMO_SEQUENCE=1)
 # The bluepill's other bridge style, IN1/IN2 drivers (boards/bluepill-f103/README.md).
 if(LDM_BOARD STREQUAL "bluepill-f103")
   ldm_add_image(ldm-app-bluepill-f103-in1in2 BOARD bluepill-f103-in1in2 SOURCES common/app_main.cpp ${app_budget})
+endif()
+# The application taking its commands on the CAN bus instead (bxCAN, common/can_line.hpp; one
+# transport per image, the node's one receive context), held to the same budget; on the
+# bluepill for both bridge styles (CAN on PA11 / PA12 clashes with neither).
+ldm_add_image(ldm-app-can-${LDM_BOARD} BOARD ${LDM_BOARD} SOURCES common/app_main.cpp ${app_budget})
+target_compile_definitions(ldm-app-can-${LDM_BOARD} PRIVATE LDM_TRANSPORT_CAN=1)
+if(LDM_BOARD STREQUAL "bluepill-f103")
+  ldm_add_image(ldm-app-can-bluepill-f103-in1in2 BOARD bluepill-f103-in1in2 SOURCES common/app_main.cpp ${app_budget})
+  target_compile_definitions(ldm-app-can-bluepill-f103-in1in2 PRIVATE LDM_TRANSPORT_CAN=1)
 endif()

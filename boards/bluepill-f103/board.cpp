@@ -1,6 +1,7 @@
 // Blue Pill wiring: peripheral clocks, pin modes, and the one bridge, watchdog and tick.
 #include "board.hpp"
 
+#include "ldm/hal/stm32/bxcan.hpp"
 #include "ldm/hal/stm32/dbgmcu.hpp"
 #include "ldm/hal/stm32/rcc_f1.hpp"
 
@@ -75,6 +76,19 @@ void init_serial_pins() noexcept {
   }
   SerialTxPin::configure_alternate();
   SerialRxPin::configure(f1::CNF_INPUT_FLOATING | f1::MODE_INPUT);
+}
+
+void init_can_pins() noexcept {
+  enable_gpio_clocks();  // A, B
+  f1::RccRegisters& rcc = f1::rcc();
+  rcc.APB1ENR = rcc.APB1ENR | hal::stm32::bxcan::RCC_APB1ENR_CAN1EN;
+  (void)rcc.APB1ENR;  // read back: the clock is on before the first access
+  // AFIO's CAN_REMAP stays at its reset value (RX PA11, TX PA12). RX: input with pull-up (CNF
+  // 0b10 in input mode, ODR 1), recessive while no transceiver drives it.
+  constexpr std::uint32_t kCnfInputPull = 0b10u << 2;
+  CanRxPin::write(true);
+  CanRxPin::configure(kCnfInputPull | f1::MODE_INPUT);
+  CanTxPin::configure_alternate();
 }
 
 hal::stm32::ResetFlags take_reset_flags() noexcept {

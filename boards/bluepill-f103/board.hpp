@@ -77,6 +77,13 @@ using SerialTxPin = std::conditional_t<kIn1In2, hal::stm32::f1::Pin<hal::stm32::
 using SerialRxPin = std::conditional_t<kIn1In2, hal::stm32::f1::Pin<hal::stm32::f1::GPIOB_BASE, 7>,
                                        hal::stm32::f1::Pin<hal::stm32::f1::GPIOA_BASE, 10>>;
 
+// The CAN bus (boards/common/can_line.hpp, the ldm-app-can-* images): CAN1 on APB1 (36 MHz),
+// RX PA11 (input, pull-up), TX PA12 (alternate push-pull), not remapped: neither bridge style
+// uses them. They are also the USB pins, which the firmware does not use (README.md).
+inline constexpr std::uint32_t kCanBusHz = 36'000'000;
+using CanRxPin = hal::stm32::f1::Pin<hal::stm32::f1::GPIOA_BASE, 11>;
+using CanTxPin = hal::stm32::f1::Pin<hal::stm32::f1::GPIOA_BASE, 12>;
+
 using TickSource = hal::stm32::SysTickSource;
 
 // Pins and TIM1 configured, bridge off (safe) when this returns; TIM1 frozen (outputs low) while
@@ -93,6 +100,8 @@ void force_bridge_off() noexcept;
 // USART1's clock on (and its remap for IN1/IN2), its TX and RX pins handed to it: before the
 // USART's init().
 void init_serial_pins() noexcept;
+// CAN1's clock on, its RX and TX pins handed to it: before the controller's init().
+void init_can_pins() noexcept;
 // The reset flags (RCC_CSR) of the last reset, cleared (RMVF) for the next one.
 hal::stm32::ResetFlags take_reset_flags() noexcept;
 

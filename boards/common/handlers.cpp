@@ -1,7 +1,8 @@
 // Exception handlers shared by every board. Every unexpected exception turns the bridge off at
 // once, leaves a record for the next boot in .noinit RAM and resets the MCU: the next boot then
 // starts latched in the fault state (Fault::cpu_fault) until a clear command. SysTick is the
-// scheduler tick; USART1 the serial line's, where an image defines it.
+// scheduler tick; USART1 the serial line's and CAN1 RX0 the CAN controller's, where an image
+// defines them.
 #include <cstdint>
 
 #include "fault_record.hpp"
@@ -53,6 +54,8 @@ extern "C" [[noreturn]] void Default_Handler() noexcept {
 
 extern "C" void SysTick_Handler() noexcept { ldm::hal::stm32::SysTickSource::isr(); }
 
-// The serial line's interrupt, for the images that use it (app_main.cpp); in the others an
-// unexpected interrupt like any other (Default_Handler reads the exception number from IPSR).
+// The serial line's and the CAN controller's interrupts, for the images that use them
+// (app_main.cpp); in the others an unexpected interrupt like any other (Default_Handler reads
+// the exception number from IPSR).
 extern "C" __attribute__((weak)) void USART1_IRQHandler() noexcept { Default_Handler(); }
+extern "C" __attribute__((weak)) void CAN1_RX0_IRQHandler() noexcept { Default_Handler(); }

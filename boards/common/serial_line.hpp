@@ -6,6 +6,7 @@
 #include <cstdint>
 
 #include "board.hpp"
+#include "irq_priority.hpp"
 #include "ldm/hal/stm32/scs.hpp"
 #include "ldm/hal/stm32/usart.hpp"
 
@@ -20,14 +21,10 @@ static_assert(kSerialBrr.ok(), "the serial line's bus clock cannot make its baud
 // heartbeats (14): the node keeps what does not fit in its own queue.
 using SerialUsart = hal::stm32::Usart<SerialRegisters, 64, 128>;
 
-// The SysTick tick preempts the serial line's interrupt, never the reverse: the tick's time is
-// what the budgets count, and a byte can wait (the USART holds one while the next arrives).
-inline constexpr std::uint8_t kTickPriority = 0;
-inline constexpr std::uint8_t kSerialPriority = 1;
-
 inline constinit SerialUsart g_serial_usart{};
 
-// USART1 on its pins at kSerialBaud, its interrupt enabled (below the tick). Before start_tick().
+// USART1 on its pins at kSerialBaud, its interrupt enabled (below the tick: irq_priority.hpp).
+// Before start_tick().
 inline void start_serial_line() noexcept {
   namespace scs = hal::stm32::scs;
   constexpr unsigned irq = hal::stm32::usart::IRQ_USART1;

@@ -5,6 +5,7 @@
 #include <cstddef>
 #include <cstdint>
 
+#include "ldm/hal/stm32/bxcan.hpp"
 #include "ldm/hal/stm32/usart.hpp"
 
 extern "C" {
@@ -14,6 +15,9 @@ void SysTick_Handler() noexcept;
 // USART1, the serial line to the host (IRQ 37 on the F103, F205 and F405). Weak in handlers.cpp:
 // Default_Handler (an unexpected interrupt) unless the image defines it.
 void USART1_IRQHandler() noexcept;
+// CAN1 FIFO0 message pending (IRQ 20: CAN1_RX0 on the F205 and F405, USB_LP_CAN1_RX0 on the
+// F103), the CAN images' receive. Weak in handlers.cpp, like USART1's.
+void CAN1_RX0_IRQHandler() noexcept;
 // Called by Default_Handler with the exception number (IPSR) after the bridge is off and the
 // fault record written, before it resets the MCU. Weak and empty here; test images override it
 // to report the fault (and exit, or return to let the reset happen).
@@ -45,7 +49,7 @@ struct VectorTable {
   Handler irq[IrqCount];
 };
 
-// Every entry Default_Handler except Reset, SysTick (the scheduler tick) and USART1.
+// Every entry Default_Handler except Reset, SysTick (the scheduler tick), USART1 and CAN1 RX0.
 template <std::size_t IrqCount>
 constexpr VectorTable<IrqCount> make_vector_table() {
   static_assert(IrqCount > hal::stm32::usart::IRQ_USART1);
@@ -58,6 +62,7 @@ constexpr VectorTable<IrqCount> make_vector_table() {
   t.system[14] = SysTick_Handler;                                   // exception 15
   for (Handler& h : t.irq) h = Default_Handler;
   t.irq[hal::stm32::usart::IRQ_USART1] = USART1_IRQHandler;
+  t.irq[hal::stm32::bxcan::IRQ_CAN1_RX0] = CAN1_RX0_IRQHandler;
   return t;
 }
 

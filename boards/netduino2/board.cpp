@@ -1,6 +1,7 @@
 // Netduino 2 wiring: peripheral clocks, pin modes, and the one bridge, watchdog and tick.
 #include "board.hpp"
 
+#include "ldm/hal/stm32/bxcan.hpp"
 #include "ldm/hal/stm32/rcc_f2f4.hpp"
 
 namespace ldm::board {
@@ -65,6 +66,16 @@ void init_serial_pins() noexcept {
   (void)rcc.APB2ENR;  // read back: the clocks are on before the first access
   SerialTxPin::configure_alternate(hal::stm32::usart::kAfUsart1);
   SerialRxPin::configure_alternate(hal::stm32::usart::kAfUsart1);
+}
+
+void init_can_pins() noexcept {
+  namespace bx = hal::stm32::bxcan;
+  f2f4::RccRegisters& rcc = f2f4::rcc();
+  rcc.AHB1ENR = rcc.AHB1ENR | f2f4::ahb1enr_gpioen(1);  // B
+  rcc.APB1ENR = rcc.APB1ENR | bx::RCC_APB1ENR_CAN1EN;
+  (void)rcc.APB1ENR;  // read back: the clocks are on before the first access
+  CanRxPin::configure_alternate(bx::kAfCan1);
+  CanTxPin::configure_alternate(bx::kAfCan1);
 }
 
 hal::stm32::ResetFlags take_reset_flags() noexcept {

@@ -63,6 +63,13 @@ inline constexpr std::uint32_t kSerialBusHz = 84'000'000;
 using SerialTxPin = hal::stm32::f2f4::Pin<hal::stm32::f2f4::GPIOA_BASE, 9>;
 using SerialRxPin = hal::stm32::f2f4::Pin<hal::stm32::f2f4::GPIOA_BASE, 10>;
 
+// The CAN bus (boards/common/can_line.hpp, the ldm-app-can-* images): CAN1 on APB1
+// (42 MHz = HCLK / 4), RX PB8 and TX PB9 (AF9), clear of the bridge and the serial line. (PA11 / PA12,
+// the other choice, are the MCU's USB OTG FS pins.)
+inline constexpr std::uint32_t kCanBusHz = 42'000'000;
+using CanRxPin = hal::stm32::f2f4::Pin<hal::stm32::f2f4::GPIOB_BASE, 8>;
+using CanTxPin = hal::stm32::f2f4::Pin<hal::stm32::f2f4::GPIOB_BASE, 9>;
+
 using TickSource = hal::stm32::SysTickSource;
 // TIM2, free-running: one count per instruction under QEMU -icount shift=0 (timer clocks on
 // hardware, 84 MHz).
@@ -81,6 +88,8 @@ void drive_bridge_pins_low() noexcept;
 void force_bridge_off() noexcept;
 // USART1's clock on, and PA9 / PA10 handed to it: before the USART's init().
 void init_serial_pins() noexcept;
+// CAN1's clock on, and PB8 / PB9 handed to it: before the controller's init().
+void init_can_pins() noexcept;
 // The reset flags (RCC_CSR) of the last reset, cleared (RMVF) for the next one. QEMU: none set.
 hal::stm32::ResetFlags take_reset_flags() noexcept;
 

@@ -1,7 +1,7 @@
 # Images ctest runs under QEMU (netduino2, netduinoplus2): the STM32 bridge backends driven
 # through the HBridge API with their timer registers read back, the TIM2 instruction counter, a
-# processor fault and the boot after it, the trace, the SLCAN session on the serial line, and on
-# netduino2 the budgets.
+# processor fault and the boot after it, the trace, the SLCAN session on the serial line, the CAN
+# image without a controller, and on netduino2 the budgets.
 # Pass or fail is the exit status (semihosting SYS_EXIT_EXTENDED); the output is for people.
 get_target_property(qemu_machine ldm_board_${LDM_BOARD} LDM_QEMU_MACHINE)
 if(NOT qemu_machine)
@@ -45,6 +45,16 @@ add_test(NAME ${LDM_BOARD}.slcan_session
          COMMAND ${CMAKE_COMMAND} -DHOST=${LDM_HOST_SLCAN_SESSION} -DMACHINE=${qemu_machine}
                  -DIMAGE=$<TARGET_FILE:ldm-slcan-session-image> -P ${CMAKE_CURRENT_SOURCE_DIR}/slcan_session.cmake)
 set_tests_properties(${LDM_BOARD}.slcan_session PROPERTIES TIMEOUT 60 LABELS qemu)
+
+# The CAN application image (boards/common/app_main.cpp with LDM_TRANSPORT_CAN=1, as
+# ldm-app-can-<board>) when its controller never acknowledges, which QEMU's missing bxCAN model
+# makes it: init() gives up within its bound and the image stays in the safe state. Built with the
+# HSI allowed (QEMU locks no PLL) and the safe state's hook (test_can_no_ack.cpp), which checks.
+ldm_add_image(test_can_no_ack BOARD ${LDM_BOARD}
+  SOURCES ${PROJECT_SOURCE_DIR}/boards/common/app_main.cpp test_can_no_ack.cpp)
+target_compile_definitions(test_can_no_ack PRIVATE LDM_TRANSPORT_CAN=1 LDM_ALLOW_HSI=1 LDM_SAFE_STATE_HOOK=1)
+add_test(NAME ${LDM_BOARD}.can_no_ack COMMAND test_can_no_ack)
+set_tests_properties(${LDM_BOARD}.can_no_ack PROPERTIES TIMEOUT 30 LABELS qemu)
 
 # Instruction budgets on the Cortex-M3 (netduino2, the bluepill's core).
 if(LDM_BOARD STREQUAL "netduino2")
