@@ -21,8 +21,9 @@
 // Time. Under -icount shift=0,sleep=off the guest's time is its instruction count, unrelated to
 // when this program's bytes arrive; nothing here depends on it: every wait is for an answer or a
 // state, bounded in wall-clock time (a failure says what was awaited and shows QEMU's output;
-// QEMU is killed), and the recorded ticks make the replay exact. Without qemu-system-arm the test
-// fails, saying to install it.
+// QEMU is killed), and the recorded ticks make the replay exact. Only the mid-move steps care
+// where the coil is when a frame lands; they try again when it landed too late. Without qemu-system-arm the
+// test fails, saying to install it.
 #include <fcntl.h>
 #include <poll.h>
 #include <signal.h>
@@ -495,42 +496,68 @@ void run_session(Session& s, std::vector<TimedCommand>& accepted) {
   s.expect_param("GetParam duty_limit", param_id(can::Param::duty_limit_pct_x100),
                  board::centi_pct_of_q16(board::kDefaultLimitQ16));
 
+  // Mid-move: the guest runs on its own clock, far from this program's, so a move may end before
+  // the frame meant to catch it under way arrives (a loaded host); then the pair is played again,
+  // up to kMidMoveTries times (each attempt's frames are replayed like any others).
+  constexpr int kMidMoveTries = 5;
   std::printf("a move, retargeted mid-move\n");
-  s.send(can::Move{8000, 0});
-  accept(CommandKind::move);
-  const can::Status under_way = s.status_until("the move to 8 mm under way",
-                                               [](const can::Status& st) { return st.position_um >= 1000; });
-  s.send(can::Move{2000, 0});
-  accept(CommandKind::move);
-  std::printf("  ok   retargeted to 2 mm at %d um, on the way to 8 mm\n", under_way.position_um);
-  if (under_way.position_um >= 7900) fail("the first move had ended before its retarget");
-  s.heartbeat("the move done", done_at_rest);
-  const can::Status at_2 = s.status();
-  if (at_2.target_um != 2000 || distance(at_2.position_um, 2000) > 5)
-    fail("after the retarget: position " + std::to_string(at_2.position_um) + " um, target " +
-         std::to_string(at_2.target_um) + ", want 2000");
-  std::printf("  ok   at rest at %d um (target %d)\n", at_2.position_um, at_2.target_um);
-  s.expect_no_error("during the move");
+  for (int attempt = 1;; ++attempt) {
+    const int from = s.status().position_um;
+    s.send(can::Move{8000, 0});
+    accept(CommandKind::move);
+    const can::Status under_way = s.status_until("the move to 8 mm under way", [from](const can::Status& st) {
+      return st.position_um >= from + 1000;
+    });
+    s.send(can::Move{2000, 0});
+    accept(CommandKind::move);
+    s.heartbeat("the move done", done_at_rest);
+    const can::Status at_2 = s.status();
+    if (at_2.target_um != 2000 || distance(at_2.position_um, 2000) > 5)
+      fail("after the retarget: position " + std::to_string(at_2.position_um) + " um, target " +
+           std::to_string(at_2.target_um) + ", want 2000");
+    s.expect_no_error("during the move");
+    if (under_way.position_um < 7900) {
+      std::printf("  ok   retargeted to 2 mm at %d um, on the way to 8 mm; at rest at %d um\n",
+                  under_way.position_um, at_2.position_um);
+      break;
+    }
+    if (attempt == kMidMoveTries)
+      fail("the move to 8 mm had ended before its retarget, " + std::to_string(kMidMoveTries) + " times");
+    std::printf("  note the move to 8 mm had ended before its retarget (attempt %d): again\n", attempt);
+  }
 
   std::printf("a move, stopped mid-move\n");
-  s.send(can::Move{-5000, 0});
-  accept(CommandKind::move);
-  const can::Status going_down = s.status_until("the move to -5 mm under way",
-                                                [](const can::Status& st) { return st.position_um <= 0; });
-  s.send(can::Stop{});
-  accept(CommandKind::move);
-  s.heartbeat("the stop done", done_at_rest);
-  const can::Status stopped = s.status();
-  // Stopped where the estimate was when the stop came: below where the status saw it, well short
-  // of -5 mm, and at rest there.
-  if (going_down.position_um <= -4500) fail("the move to -5 mm had ended before its stop");
-  if (stopped.target_um <= -4500 || stopped.target_um > going_down.position_um + 5 ||
-      distance(stopped.position_um, stopped.target_um) > 5)
-    fail("after the stop: position " + std::to_string(stopped.position_um) + " um, target " +
-         std::to_string(stopped.target_um) + " (stop sent at " + std::to_string(going_down.position_um) +
-         " um)");
-  std::printf("  ok   stop sent at %d um: at rest at %d um\n", going_down.position_um, stopped.position_um);
-  s.expect_no_error("during the stop");
+  for (int attempt = 1;; ++attempt) {
+    if (attempt > 1) {  // back above 0 first
+      s.send(can::Move{2000, 0});
+      accept(CommandKind::move);
+      s.heartbeat("back at 2 mm", done_at_rest);
+    }
+    s.send(can::Move{-5000, 0});
+    accept(CommandKind::move);
+    const can::Status going_down = s.status_until("the move to -5 mm under way",
+                                                  [](const can::Status& st) { return st.position_um <= 0; });
+    s.send(can::Stop{});
+    accept(CommandKind::move);
+    s.heartbeat("the stop done", done_at_rest);
+    const can::Status stopped = s.status();
+    s.expect_no_error("during the stop");
+    if (going_down.position_um <= -4500) {
+      if (attempt == kMidMoveTries)
+        fail("the move to -5 mm had ended before its stop, " + std::to_string(kMidMoveTries) + " times");
+      std::printf("  note the move to -5 mm had ended before its stop (attempt %d): again\n", attempt);
+      continue;
+    }
+    // Stopped where the estimate was when the stop came: below where the status saw it, well
+    // short of -5 mm, and at rest there.
+    if (stopped.target_um <= -4500 || stopped.target_um > going_down.position_um + 5 ||
+        distance(stopped.position_um, stopped.target_um) > 5)
+      fail("after the stop: position " + std::to_string(stopped.position_um) + " um, target " +
+           std::to_string(stopped.target_um) + " (stop sent at " + std::to_string(going_down.position_um) +
+           " um)");
+    std::printf("  ok   stop sent at %d um: at rest at %d um\n", going_down.position_um, stopped.position_um);
+    break;
+  }
 
   std::printf("e-stop, a move while faulted, clear, a move again\n");
   s.send(can::Estop{});
