@@ -307,6 +307,8 @@ TEST(App, PaperKindsAndUploadedStagesPlayThroughTheSamePath) {
   ASSERT_EQ(r.app.submit_play(stages), Reject::none);
   r.tick(2);
   EXPECT_EQ(r.app.last_plan(), stages);
+  // The status's target is the rest of the uploaded profile's hold, once planned.
+  EXPECT_EQ(r.app.status().target.nm(), r.model.rest_nm(Duty::from_centi_pct(1500)));
   EXPECT_EQ(r.app.submit_play(Profile{}), Reject::invalid);
   EXPECT_EQ(r.app.status().plans, 2u);
 }

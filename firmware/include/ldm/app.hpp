@@ -198,8 +198,9 @@ class App {
         st.state == AppState::holding && current_valid_.load(std::memory_order_relaxed) != 0 &&
         sched_.active_command() == (refused ? planned_serial_.load(std::memory_order_relaxed) : serial);
     st.start_cause = start_cause_;
-    st.target = PositionNm{refused ? planned_target_nm_.load(std::memory_order_relaxed)
-                                   : target_nm_.load(std::memory_order_relaxed)};
+    const std::int32_t latest = target_nm_.load(std::memory_order_relaxed);
+    st.target = PositionNm{
+        refused || latest == kTargetOfPlan ? planned_target_nm_.load(std::memory_order_relaxed) : latest};
     st.estimate = PositionNm{estimate_nm_.load(std::memory_order_relaxed)};
     st.applied = Duty::from_q16(applied_q16_.load(std::memory_order_relaxed));
     st.tick = sched_.next_tick().raw();
@@ -260,7 +261,8 @@ class App {
     requests_.writer_slot().command = c;  // published with the snapshot after the tick
     current_valid_.store(1, std::memory_order_relaxed);
     serial_.store(serial_.load(std::memory_order_relaxed) + 1, std::memory_order_relaxed);
-    if (c.kind == CommandKind::move) target_nm_.store(c.target.nm(), std::memory_order_relaxed);
+    // An uploaded profile's target (the rest of its hold) is known once the main loop has it.
+    target_nm_.store(c.kind == CommandKind::move ? c.target.nm() : kTargetOfPlan, std::memory_order_relaxed);
   }
 
   // Tick: the snapshot for the current command, published for the main loop (with the command
@@ -413,6 +415,9 @@ class App {
   std::atomic<std::uint32_t> refusals_lost_{0};
   std::atomic<std::uint32_t> failed_serial_{0};     // main loop -> tick: the last command refused there
   std::atomic<std::int32_t> planned_target_nm_{0};  // main loop: the last command planned
+  // target_nm_ of a play command: the target is that of its plan (no position is this value:
+  // |target| < 2^30 nm).
+  static constexpr std::int32_t kTargetOfPlan = INT32_MIN;
   std::atomic<std::uint32_t> planned_serial_{0};
   std::atomic<std::uint8_t> resnap_{0};  // main loop -> tick: a snapshot was outdated
 };
