@@ -1,4 +1,5 @@
 # Host side: the plant model (the judge), analysis, and the Linux programs.
+add_subdirectory(common)
 add_subdirectory(plant)
 add_subdirectory(analysis)
 add_subdirectory(sim)

@@ -8,5 +8,5 @@ add_executable(ldmctl
   src/decode.cpp
   src/bus.cpp
   src/commands.cpp)
-target_link_libraries(ldmctl PRIVATE ldm_firmware ldm_hal_linux CLI11::CLI11 nlohmann_json::nlohmann_json)
+target_link_libraries(ldmctl PRIVATE ldm_firmware ldm_hal_linux ldm_host_text CLI11::CLI11 nlohmann_json::nlohmann_json)
 target_compile_definitions(ldmctl PRIVATE LDM_VERSION="${PROJECT_VERSION}")

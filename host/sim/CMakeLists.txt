@@ -17,7 +17,7 @@ add_executable(ldm-sim
   src/options.cpp
   src/output.cpp
   src/paper.cpp)
-target_link_libraries(ldm-sim PRIVATE ldm_sim ldm_plant_file CLI11::CLI11 tomlplusplus::tomlplusplus
+target_link_libraries(ldm-sim PRIVATE ldm_sim ldm_plant_file ldm_host_text CLI11::CLI11 tomlplusplus::tomlplusplus
                       nlohmann_json::nlohmann_json)
 # The plot script is found next to the binary (copied there below) or, failing that, at its
 # source path as this build saw it.

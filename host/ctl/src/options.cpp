@@ -12,6 +12,7 @@
 
 #include "ldm/hal/linux/slcan_serial.hpp"
 #include "ldm/hal/slcan.hpp"
+#include "ldm/host/text.hpp"
 
 #ifndef LDM_VERSION
 #define LDM_VERSION "unknown"
@@ -20,44 +21,15 @@
 namespace ldm::ctl {
 namespace {
 
+using host::text::fmt;
+using host::text::parse_integer;
+using host::text::parse_number;
+using host::text::trim;
+
 struct Invalid {
   std::string message;
 };
 [[noreturn]] void fail(std::string message) { throw Invalid{std::move(message)}; }
-
-std::string fmt(double value) {
-  char text[32];
-  std::snprintf(text, sizeof text, "%.10g", value);
-  return text;
-}
-
-std::string_view trim(std::string_view s) {
-  while (!s.empty() && (s.front() == ' ' || s.front() == '\t')) s.remove_prefix(1);
-  while (!s.empty() && (s.back() == ' ' || s.back() == '\t')) s.remove_suffix(1);
-  return s;
-}
-
-// A finite decimal number taking the whole (trimmed) text; a leading '+' is allowed.
-std::optional<double> parse_number(std::string_view text) {
-  text = trim(text);
-  if (text.size() > 1 && text.front() == '+' && text[1] != '-') text.remove_prefix(1);
-  if (text.empty()) return std::nullopt;
-  double value = 0.0;
-  const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), value);
-  if (ec != std::errc{} || end != text.data() + text.size() || !std::isfinite(value)) return std::nullopt;
-  return value;
-}
-
-// A decimal integer taking the whole (trimmed) text.
-std::optional<std::int64_t> parse_integer(std::string_view text) {
-  text = trim(text);
-  if (text.size() > 1 && text.front() == '+' && text[1] != '-') text.remove_prefix(1);
-  if (text.empty()) return std::nullopt;
-  std::int64_t value = 0;
-  const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), value);
-  if (ec != std::errc{} || end != text.data() + text.size()) return std::nullopt;
-  return value;
-}
 
 // `value` in units of 1/scale as a whole number, or the reason it is not one.
 std::int64_t whole(const std::string& what, double value, double scale, const std::string& unit) {

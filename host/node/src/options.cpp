@@ -9,6 +9,7 @@
 #include <string_view>
 
 #include "ldm/can_protocol.hpp"
+#include "ldm/host/text.hpp"
 
 #ifndef LDM_VERSION
 #define LDM_VERSION "unknown"
@@ -17,35 +18,13 @@
 namespace ldm::node {
 namespace {
 
+using host::text::parse_number;
+using host::text::trim;
+
 struct Invalid {
   std::string message;
 };
 [[noreturn]] void fail(std::string message) { throw Invalid{std::move(message)}; }
-
-std::string_view trim(std::string_view s) {
-  while (!s.empty() && (s.front() == ' ' || s.front() == '\t')) s.remove_prefix(1);
-  while (!s.empty() && (s.back() == ' ' || s.back() == '\t')) s.remove_suffix(1);
-  return s;
-}
-
-std::optional<long long> parse_whole(std::string_view text) {
-  text = trim(text);
-  if (!text.empty() && text.front() == '+') text.remove_prefix(1);
-  long long v = 0;
-  const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), v);
-  if (text.empty() || ec != std::errc{} || end != text.data() + text.size()) return std::nullopt;
-  return v;
-}
-
-std::optional<double> parse_number(std::string_view text) {
-  text = trim(text);
-  if (!text.empty() && text.front() == '+') text.remove_prefix(1);
-  double v = 0.0;
-  const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), v);
-  if (text.empty() || ec != std::errc{} || end != text.data() + text.size() || !std::isfinite(v))
-    return std::nullopt;
-  return v;
-}
 
 std::string one_line(std::string text) {
   for (char& ch : text) {
@@ -143,7 +122,7 @@ ParseResult parse(int argc, const char* const* argv) {
     if (trim(interface).empty()) fail("--interface: required (the SocketCAN interface, e.g. vcan0)");
     o.interface = interface;
     if (node_opt->count() > 0) {
-      const auto n = parse_whole(node);
+      const auto n = host::text::parse_integer(node);
       if (!n || *n < 1 || *n > can::kMaxNode)
         fail("--node: must be a whole number in 1.." + std::to_string(can::kMaxNode) + " (got '" + node +
              "')");
@@ -158,7 +137,7 @@ ParseResult parse(int argc, const char* const* argv) {
       o.params_file = params;
     }
     if (tick_opt->count() > 0) {
-      const auto t = parse_whole(tick_us);
+      const auto t = host::text::parse_integer(tick_us);
       if (!t || *t < 20 || *t > 1000)
         fail("--tick-us: must be a whole number of microseconds in 20..1000 (got '" + tick_us + "')");
       o.tick_us = static_cast<std::uint32_t>(*t);

@@ -12,6 +12,7 @@
 #include <string_view>
 #include <vector>
 
+#include "ldm/host/text.hpp"
 #include "ldm/profile.hpp"
 #include "plant_file.hpp"
 
@@ -22,19 +23,16 @@
 namespace ldm::sim::cli {
 namespace {
 
+using host::text::fmt;
+using host::text::parse_number;
+using host::text::trim;
+
 // Thrown by the checks below, caught in parse(): bad input ends the parse with one message.
 struct Invalid {
   std::string message;
 };
 
 [[noreturn]] void fail(std::string message) { throw Invalid{std::move(message)}; }
-
-// Ten significant digits: a message must show the value given (199999.9, not 200000).
-std::string fmt(double value) {
-  char text[32];
-  std::snprintf(text, sizeof text, "%.10g", value);
-  return text;
-}
 
 // The firmware plays duties in Q16 (65536 = 100 %), rounded to the nearest step as the
 // simulator hands them over; a non-zero duty that rounds to 0 would silently play nothing.
@@ -52,23 +50,6 @@ constexpr double kMaxTicks = 2e6;
 // control takes 1 to 5 steps per edge with the default coil, and up to about 110 with a coil
 // just above its quasi-static limit (host::coil_model), where L / R is 1e-2 of the PWM period.
 constexpr double kMaxPwmEdges = 1e6;
-
-std::string_view trim(std::string_view s) {
-  while (!s.empty() && (s.front() == ' ' || s.front() == '\t')) s.remove_prefix(1);
-  while (!s.empty() && (s.back() == ' ' || s.back() == '\t')) s.remove_suffix(1);
-  return s;
-}
-
-// A finite decimal number taking the whole (trimmed) text; a leading '+' is allowed.
-std::optional<double> parse_number(std::string_view text) {
-  text = trim(text);
-  if (text.size() > 1 && text.front() == '+' && text[1] != '-') text.remove_prefix(1);
-  if (text.empty()) return std::nullopt;
-  double value = 0.0;
-  const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), value);
-  if (ec != std::errc{} || end != text.data() + text.size() || !std::isfinite(value)) return std::nullopt;
-  return value;
-}
 
 double number_of(const std::string& flag, const std::string& text) {
   const auto value = parse_number(text);
