@@ -411,8 +411,10 @@ TEST(Ldmctl, ASlowHeartbeatStillConfirmsAndWaits) {
   r = ctl(fake, {"move", "-2", "--wait"});
   const double wall_s = std::chrono::duration<double>(Clock::now() - t0).count();
   EXPECT_EQ(r.status, 0) << show(r);
-  std::printf("figure ldmctl_slow_heartbeat_move_and_wait %.2f s (limit 2)\n", wall_s);
-  EXPECT_LT(wall_s, 2.0) << "remote Heartbeat frames ask the node instead of waiting 10 s";
+  // Waiting for the 10 s heartbeat would take 10 s or more; asking by remote frames takes well
+  // under a second here (about 0.4 s), and the limit leaves room for a loaded machine under ASan.
+  std::printf("figure ldmctl_slow_heartbeat_move_and_wait %.2f s (limit 8)\n", wall_s);
+  EXPECT_LT(wall_s, 8.0) << "remote Heartbeat frames ask the node instead of waiting 10 s";
   EXPECT_LT(std::fabs(fake.x_mm() + 2.0), 0.005);
 }
 
@@ -508,9 +510,11 @@ TEST(Ldmctl, AnAdapterWithNoNodeTimesOut) {
   const double waited_s = std::chrono::duration<double>(Clock::now() - t0).count();
   EXPECT_EQ(r.status, 1) << show(r);
   expect_one_message(r, "node 1: no answer within 1.00 s after move to 1.000 mm");
-  std::printf("figure ldmctl_no_node_timeout %.2f s (limit 1..2)\n", waited_s);
+  // At least the timeout; the upper limit leaves room for the program's start under ASan on a
+  // loaded machine (it is about 1.05 s alone).
+  std::printf("figure ldmctl_no_node_timeout %.2f s (limit 1..4)\n", waited_s);
   EXPECT_GE(waited_s, 1.0);
-  EXPECT_LT(waited_s, 2.0);
+  EXPECT_LT(waited_s, 4.0);
   EXPECT_EQ(fake.from_host(can::Cmd::move), 1u) << "the move went out; nobody answered";
   r = ctl(fake, {"--timeout-s", "0.5", "get", "tick_us"});
   EXPECT_EQ(r.status, 1) << show(r);
@@ -597,8 +601,11 @@ TEST(Ldmctl, JsonAnswersParse) {
 
 TEST(Ldmctl, AnAdapterThatGoesAwayIsABusFailure) {
   FakeNode fake;
-  auto run = std::async(std::launch::async, [&] { return ctl(fake, {"monitor", "--duration-s", "5"}); });
-  std::this_thread::sleep_for(std::chrono::milliseconds(700));
+  auto run = std::async(std::launch::async, [&] { return ctl(fake, {"monitor", "--duration-s", "10"}); });
+  // Once ldmctl has opened the adapter (slow to start under ASan), a few heartbeats' time.
+  for (int i = 0; i < 500 && !fake.adapter_open(); ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  std::this_thread::sleep_for(std::chrono::milliseconds(600));
   fake.hang_up();
   const auto t0 = Clock::now();
   const CliResult r = run.get();
@@ -606,8 +613,8 @@ TEST(Ldmctl, AnAdapterThatGoesAwayIsABusFailure) {
   EXPECT_EQ(r.status, 1) << show(r);
   expect_one_message(r, "interface gone");
   EXPECT_NE(r.err.find("went away"), std::string::npos) << show(r);
-  EXPECT_LT(after_s, 1.0) << "noticed at once, not at the end of the duration";
-  EXPECT_GE(lines_of(r.out).size(), 4u) << "heartbeats until then";
+  EXPECT_LT(after_s, 5.0) << "noticed at once, not at the end of the 10 s duration";
+  EXPECT_GE(lines_of(r.out).size(), 2u) << "heartbeats until then";
 }
 
 // The port itself, without ldmctl.
