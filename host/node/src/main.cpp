@@ -194,7 +194,7 @@ void run_ticks(Board& b, TickShared& shared, std::uint32_t tick_us) {
   while (!shared.stop.load(std::memory_order_relaxed)) {
     while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &deadline, nullptr) == EINTR) {
     }
-    if (shared.stop.load(std::memory_order_relaxed)) break;  // the bridge is off: no tick after
+    if (shared.stop.load(std::memory_order_relaxed)) break;  // stopping: no tick after
     timespec woke{};
     clock_gettime(CLOCK_MONOTONIC, &woke);
     const std::int64_t latency = std::max<std::int64_t>(0, diff_ns(woke, deadline));
@@ -474,12 +474,15 @@ int run(const node::Options& o) {
     NodeApp& app;
     TickShared& shared;
     std::thread& thread;
+    // The tick thread first (it ends after the tick it is in: no late ticks are caught up with
+    // the bridge off, so the plant's state is the one at the stop), then the bridge off. A trip
+    // latches the first reason: a fault latched earlier stays.
     void stop() {
-      app.trip(Fault::external);  // a trip latches the first reason: a fault latched earlier stays
       shared.stop.store(true);
       shared.go.store(true);
       shared.go.notify_one();
       if (thread.joinable()) thread.join();
+      app.trip(Fault::external);
     }
     ~Joiner() { stop(); }
   } joiner{board->app, shared, tick_thread};
