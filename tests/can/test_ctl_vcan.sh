@@ -43,23 +43,12 @@ set -euo pipefail
 here=$(cd "$(dirname "$0")" && pwd -P)
 prog=test_ctl_vcan
 
-if [ "${LDM_UML:-}" != 1 ]; then
-  [ $# -eq 2 ] || { echo "usage: $0 LDM_NODE LDMCTL" >&2; exit 2; }
-  node_exe=$(readlink -f "$1")
-  ctl_exe=$(readlink -f "$2")
-  [ -x "$node_exe" ] || { echo "$prog: $1 is not an executable" >&2; exit 2; }
-  [ -x "$ctl_exe" ] || { echo "$prog: $2 is not an executable" >&2; exit 2; }
-  exec "$here/uml-run.sh" --vcan 1 --timeout 150 -- "$here/test_ctl_vcan.sh" "$node_exe" "$ctl_exe"
-fi
-
-[ $# -eq 2 ] || { echo "usage: $0 LDM_NODE LDMCTL" >&2; exit 1; }
-node_exe=$1
-ctl_exe=$2
-for exe in "$node_exe" "$ctl_exe"; do
-  [ -x "$exe" ] || { echo "$prog: FAIL: $exe is not an executable (not built?)" >&2; exit 1; }
-done
 # shellcheck source=vcan_lib.sh
 . "$here/vcan_lib.sh"
+[ $# -eq 2 ] || { echo "usage: $0 LDM_NODE LDMCTL" >&2; exit 2; }
+lib_enter 150 "LDM_NODE LDMCTL" "$@"
+node_exe=$1
+ctl_exe=$2
 lib_setup /usr/bin/python3 setpriv nice
 
 cat >"$work/slow.toml" <<'EOF'

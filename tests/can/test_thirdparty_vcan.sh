@@ -26,26 +26,15 @@ set -euo pipefail
 here=$(cd "$(dirname "$0")" && pwd -P)
 prog=test_thirdparty_vcan
 
-if [ "${LDM_UML:-}" != 1 ]; then
-  [ $# -eq 2 ] || { echo "usage: $0 LDM_NODE DECODE_CHECK" >&2; exit 2; }
-  node_exe=$(readlink -f "$1")
-  decode_exe=$(readlink -f "$2")
-  [ -x "$node_exe" ] || { echo "$prog: $1 is not an executable" >&2; exit 2; }
-  [ -x "$decode_exe" ] || { echo "$prog: $2 is not an executable" >&2; exit 2; }
-  exec "$here/uml-run.sh" --vcan 1 --timeout 120 -- "$here/test_thirdparty_vcan.sh" "$node_exe" "$decode_exe"
-fi
-
-[ $# -eq 2 ] || { echo "usage: $0 LDM_NODE DECODE_CHECK" >&2; exit 1; }
+# shellcheck source=vcan_lib.sh
+. "$here/vcan_lib.sh"
+[ $# -eq 2 ] || { echo "usage: $0 LDM_NODE DECODE_CHECK" >&2; exit 2; }
+lib_enter 120 "LDM_NODE DECODE_CHECK" "$@"
 node_exe=$1
 decode_exe=$2
 dbc=$here/../../docs/can/ldm.dbc
-for f in "$node_exe" "$decode_exe"; do
-  [ -x "$f" ] || { echo "$prog: FAIL: $f is not an executable (not built?)" >&2; exit 1; }
-done
 [ -f "$dbc" ] || { echo "$prog: FAIL: no DBC at $dbc" >&2; exit 1; }
 [ -f "$here/python_client.py" ] || { echo "$prog: FAIL: no $here/python_client.py" >&2; exit 1; }
-# shellcheck source=vcan_lib.sh
-. "$here/vcan_lib.sh"
 lib_setup /usr/bin/python3
 t0=$SECONDS
 

@@ -3,6 +3,10 @@
 # found, mf, v, a, rc, ... are results it reads
 # Shared by the tests/can/test_*_vcan.sh scripts that run ldm-node and ldmctl inside user-mode
 # Linux (sourced there, after `set -euo pipefail`, with `prog` set). Provides:
+#   lib_enter SECONDS USAGE ARGS...: outside UML, checks that every ARG is an executable and runs
+#                      the calling script again inside UML (uml-run.sh, vcan0, SECONDS) with them
+#                      (their full paths; exit 2 on bad arguments); inside, checks them again and
+#                      returns (exit 1 when one is missing);
 #   lib_setup TOOL...  checks the tools, makes the work directory $work, one bus log $work/dump
 #                      (candump -L vcan0, started, options from the array dump_opts when set; its
 #                      pid in dump_pid), and the cleanup of every process in pids;
@@ -23,6 +27,22 @@
 # rather than print (a $(...) is a process too).
 
 declare -p dump_opts >/dev/null 2>&1 || dump_opts=()
+lib_enter() {
+  local seconds=$1 usage=$2 exe
+  shift 2
+  if [ "${LDM_UML:-}" != 1 ]; then
+    local full=()
+    [ $# -gt 0 ] || { echo "usage: $0 $usage" >&2; exit 2; }
+    for exe in "$@"; do
+      [ -x "$exe" ] || { echo "$prog: $exe is not an executable" >&2; exit 2; }
+      full+=("$(readlink -f "$exe")")
+    done
+    exec "$here/uml-run.sh" --vcan 1 --timeout "$seconds" -- "$0" "${full[@]}"
+  fi
+  for exe in "$@"; do
+    [ -x "$exe" ] || { echo "$prog: FAIL: $exe is not an executable (not built?)" >&2; exit 1; }
+  done
+}
 lib_setup() {
   local tool
   for tool in candump cansend ip "$@"; do
