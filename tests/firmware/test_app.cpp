@@ -23,12 +23,7 @@ using Kind = hal::BridgeEvent::Kind;
 constexpr double kGain = 0.010 / 0.15;
 constexpr std::uint32_t kLead = 4;
 
-struct Dog {
-  void start() noexcept { started = true; }
-  void feed() noexcept { ++feeds; }
-  bool started = false;
-  int feeds = 0;
-};
+using Dog = hal::FakeWatchdog;
 
 using TestApp = App<hal::FakeBridge, Dog, hal::SpinLock>;
 

@@ -763,10 +763,7 @@ TEST(CanDoc, EveryExampleFrameIsValidOrRefusedAsItSays) {
 // must be exactly the doc's answer lines, in order; a heartbeat line must have the state, fault
 // and move_done of the node's (the remote frame's answer, else its last periodic one).
 struct DocNode {
-  struct Dog {
-    void start() noexcept {}
-    void feed() noexcept {}
-  };
+  using Dog = ldm::hal::FakeWatchdog;
   using DocApp = ldm::App<ldm::hal::FakeBridge, Dog, ldm::hal::SpinLock>;
   struct Port {
     std::vector<CanFrame> sent;

@@ -12,6 +12,7 @@
 #include "ldm/app.hpp"
 #include "ldm/can_node.hpp"
 #include "ldm/hal/fake_bridge.hpp"
+#include "ldm/hal/fake_can.hpp"
 #include "ldm/hal/lock.hpp"
 #include "ldm/host/plant.hpp"
 
@@ -23,26 +24,11 @@ using namespace ldm::can;
 constexpr double kGain = 0.010 / 0.15;  // m per full duty
 constexpr std::uint8_t kNode = 5;
 
-struct Dog {
-  void start() noexcept {}
-  void feed() noexcept {}
-};
+using Dog = hal::FakeWatchdog;
 using TestApp = App<hal::FakeBridge, Dog, hal::SpinLock>;
 
 // A port that records what the node sends; it can be made full or bus-off.
-struct Port {
-  std::vector<CanFrame> sent;
-  bool full = false;
-  hal::CanBusState state = hal::CanBusState::active;
-  bool try_send(const CanFrame& f) {
-    if (full) return false;
-    sent.push_back(f);
-    return true;
-  }
-  bool try_receive(CanFrame&) { return false; }
-  hal::CanBusState bus_state() const { return state; }
-};
-static_assert(hal::CanPort<Port>);
+using Port = hal::FakeCanPort;
 
 struct Store {
   std::uint16_t code = 0;

@@ -23,10 +23,7 @@ namespace {
 
 using namespace ldm;
 
-struct Dog {
-  void start() noexcept {}
-  void feed() noexcept {}
-};
+using Dog = hal::FakeWatchdog;
 using TestApp = App<hal::FakeBridge, Dog, hal::SpinLock>;
 using TestNode = can::Node<TestApp, can::NoParamStore>;
 

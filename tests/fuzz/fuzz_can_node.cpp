@@ -30,6 +30,7 @@
 #include "ldm/can_node.hpp"
 #include "ldm/can_protocol.hpp"
 #include "ldm/hal/fake_bridge.hpp"
+#include "ldm/hal/fake_can.hpp"
 #include "ldm/hal/lock.hpp"
 
 namespace {
@@ -47,24 +48,10 @@ constexpr int kMaxTicks = 150;
     if (!(cond)) __builtin_trap(); \
   } while (0)
 
-struct Dog {
-  void start() noexcept {}
-  void feed() noexcept {}
-};
+using Dog = hal::FakeWatchdog;
 using FuzzApp = App<hal::FakeBridge, Dog, hal::SpinLock>;
 
-struct Port {
-  std::vector<CanFrame> sent;
-  bool full = false;
-  hal::CanBusState state = hal::CanBusState::active;
-  bool try_send(const CanFrame& f) {
-    if (full) return false;
-    sent.push_back(f);
-    return true;
-  }
-  bool try_receive(CanFrame&) { return false; }
-  hal::CanBusState bus_state() const { return state; }
-};
+using Port = hal::FakeCanPort;
 
 struct Store {
   std::uint16_t code = 0;

@@ -3,8 +3,10 @@ ldm_add_test(test_plant SOURCES test_plant_ideal.cpp test_plant_full.cpp LIBS ld
 
 # ldm-node without kernel CAN: its command line and exit statuses (the built binary), and its
 # parameter store, alone and behind the CAN node. On a real vcan: tests/can/test_node_vcan.sh.
-ldm_add_test(test_ldm_node SOURCES test_ldm_node.cpp LIBS ldm_node_params ldm_hal_fake)
-target_compile_definitions(test_ldm_node PRIVATE LDM_NODE_EXE="$<TARGET_FILE:ldm-node>")
+ldm_add_test(test_ldm_node SOURCES test_ldm_node.cpp ${PROJECT_SOURCE_DIR}/tests/sim/sim_cli.cpp
+  LIBS ldm_node_params ldm_hal_fake)
+target_include_directories(test_ldm_node PRIVATE ${PROJECT_SOURCE_DIR}/tests/sim)
+target_compile_definitions(test_ldm_node PRIVATE LDM_SIM_EXE="$<TARGET_FILE:ldm-node>")
 add_dependencies(test_ldm_node ldm-node)
 
 # ldmctl end to end over SLCAN on a pseudo-terminal: a fake adapter and node (can::Node, the App,

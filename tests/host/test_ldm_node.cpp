@@ -1,11 +1,9 @@
 // ldm-node on a machine without kernel CAN: its command line (help, bad arguments, bad files,
 // the message when the kernel has no AF_CAN), and its parameter store (TOML, atomic save) on its
 // own and behind the real CAN node. The node on a real vcan is tests/can/test_node_vcan.sh.
-#include <fcntl.h>
 #include <gtest/gtest.h>
 #include <sys/socket.h>
 #include <sys/stat.h>
-#include <sys/wait.h>
 #include <unistd.h>
 
 #include <cerrno>
@@ -22,6 +20,7 @@
 #include "ldm/hal/fake_bridge.hpp"
 #include "ldm/hal/lock.hpp"
 #include "ldm/node/param_file.hpp"
+#include "sim_cli.hpp"
 
 namespace {
 
@@ -30,25 +29,7 @@ using ldm::can::NodeParams;
 using ldm::can::Param;
 using ldm::node::ParamFile;
 using ldm::node::ParamsGiven;
-
-class TempDir {
- public:
-  TempDir() {
-    std::string pattern = (fs::temp_directory_path() / "ldm-node-test-XXXXXX").string();
-    if (mkdtemp(pattern.data()) == nullptr) throw std::runtime_error("mkdtemp failed");
-    path_ = pattern;
-  }
-  ~TempDir() {
-    std::error_code ec;
-    fs::remove_all(path_, ec);
-  }
-  TempDir(const TempDir&) = delete;
-  TempDir& operator=(const TempDir&) = delete;
-  fs::path operator/(const std::string& name) const { return path_ / name; }
-
- private:
-  fs::path path_;
-};
+using ldm::sim::test::TempDir;
 
 std::string read_text(const fs::path& p) {
   std::ifstream in(p, std::ios::binary);
@@ -61,39 +42,9 @@ void write_text(const fs::path& p, const std::string& text) {
   out << text;
 }
 
-struct NodeRun {
-  int status = -1;
-  std::string out, err;
-};
-
-// ldm-node as a child process, stdout and stderr to files.
-NodeRun run_node(const std::vector<std::string>& args) {
-  TempDir dir;
-  const std::string out_path = (dir / "stdout").string(), err_path = (dir / "stderr").string();
-  std::vector<std::string> text{LDM_NODE_EXE};
-  text.insert(text.end(), args.begin(), args.end());
-  std::vector<char*> argv;
-  for (std::string& a : text) argv.push_back(a.data());
-  argv.push_back(nullptr);
-  const pid_t pid = fork();
-  if (pid < 0) throw std::runtime_error("fork failed");
-  if (pid == 0) {
-    const int out = open(out_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    const int err = open(err_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    if (out < 0 || err < 0 || dup2(out, STDOUT_FILENO) < 0 || dup2(err, STDERR_FILENO) < 0) _exit(126);
-    execv(argv[0], argv.data());
-    _exit(127);
-  }
-  int status = 0;
-  while (waitpid(pid, &status, 0) < 0) {
-    if (errno != EINTR) throw std::runtime_error("waitpid failed");
-  }
-  NodeRun r;
-  r.status = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + (WIFSIGNALED(status) ? WTERMSIG(status) : 0);
-  r.out = read_text(out_path);
-  r.err = read_text(err_path);
-  return r;
-}
+// ldm-node as a child process (the CLI tests' runner, built here with ldm-node as its program).
+using NodeRun = ldm::sim::test::CliResult;
+NodeRun run_node(const std::vector<std::string>& args) { return ldm::sim::test::run_sim(args); }
 
 bool kernel_has_can() {
   const int fd = socket(PF_CAN, SOCK_RAW, 1 /* CAN_RAW */);
@@ -338,10 +289,7 @@ TEST(ParamFile, FailedSavesReturnTheirCodeAndSayWhy) {
 
 // ---- the store behind the real node: SaveParams over the protocol writes the file
 
-struct Dog {
-  void start() noexcept {}
-  void feed() noexcept {}
-};
+using Dog = ldm::hal::FakeWatchdog;
 using TestApp = ldm::App<ldm::hal::FakeBridge, Dog, ldm::hal::SpinLock>;
 
 struct Port {

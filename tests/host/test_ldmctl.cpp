@@ -43,10 +43,7 @@ using Clock = std::chrono::steady_clock;
 constexpr double kGain = 0.010 / 0.15;  // m per full duty: 66.7 mm
 constexpr std::uint8_t kNode = 1;
 
-struct Dog {
-  void start() noexcept {}
-  void feed() noexcept {}
-};
+using Dog = hal::FakeWatchdog;
 using TestApp = App<hal::FakeBridge, Dog, hal::SpinLock>;
 
 struct Store {

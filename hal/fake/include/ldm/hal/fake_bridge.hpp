@@ -91,4 +91,12 @@ class FakeBridge {
 static_assert(HBridge<FakeBridge>);
 static_assert(TickSource<FakeClock>);
 
+// A watchdog that counts what the application does with it (hal::Watchdog).
+struct FakeWatchdog {
+  void start() noexcept { started = true; }
+  void feed() noexcept { ++feeds; }
+  bool started = false;
+  int feeds = 0;
+};
+
 }  // namespace ldm::hal
