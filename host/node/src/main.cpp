@@ -543,6 +543,9 @@ int run(const node::Options& o) {
     }
     const hal::CanBusState bus = port.bus_state();
     if (bus == hal::CanBusState::gone) {
+      // The port may have found it gone after the node looked (a send in node.poll()): the node
+      // once more, so it trips with its own reason (bus_fault) before the stop below.
+      node.poll(port);
       sum.why = "interface gone";
       status = 1;
       gone = true;
@@ -559,7 +562,7 @@ int run(const node::Options& o) {
     }
   }
 
-  // Stop: the bridge off first, then the ticks.
+  // Stop: the ticks, then the bridge off (Joiner::stop).
   const ldm::Status before = app.status();
   joiner.stop();
   if (gone) {
