@@ -13,3 +13,7 @@ add_dependencies(test_sim_cli ldm-sim)
 # The images' calibration constants against the simulator's calibration function.
 ldm_add_test(test_calibration SOURCES test_calibration.cpp LIBS ldm_sim)
 target_include_directories(test_calibration PRIVATE ${PROJECT_SOURCE_DIR}/boards/common)
+
+# The robust planner's claims through the simulator's closed loop (sim::run), on plants off its
+# design samples, against the minimax bound and the shapers.
+ldm_add_test(test_robust_moves SOURCES test_robust_moves.cpp LIBS ldm_sim ldm_robust ldm_analysis)

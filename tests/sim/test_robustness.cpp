@@ -111,9 +111,9 @@ TEST_F(Robustness, RunsAndWritesEveryFile) {
   // Progress: a line per plant on stderr.
   EXPECT_EQ(line_count(result_->err), 2) << result_->err;
   for (const char* text :
-       {"default plant", "lightly damped plant", "| zvd", "| quadruple", "n/a (zeta 0.83 beyond EI's 0.4)",
-        "n/a (the paper's timings are for the default plant)", "worst settling +-10 %",
-        "worst overshoot +-20 %"})
+       {"default plant", "lightly damped plant", "| zvd", "| quadruple", "| robust_10",
+        "n/a (zeta 0.83 beyond EI's 0.4)", "n/a (the paper's timings are for the default plant)",
+        "worst settling +-10 %", "worst overshoot +-20 %"})
     EXPECT_NE(result_->out.find(text), std::string::npos) << "output lacks '" << text << "'\n"
                                                           << result_->out;
   const std::string md = read_text(out() / "robustness.md");
@@ -124,7 +124,11 @@ TEST_F(Robustness, RunsAndWritesEveryFile) {
   for (const char* plant : {"default", "light"}) {
     const std::string csv = read_text(out() / ("settling_" + std::string(plant) + ".csv"));
     EXPECT_EQ(line_count(csv), 6) << csv;  // header and 5 points
-    EXPECT_EQ(csv.rfind("omega_error_pct,optimal_settling_ms,zv_settling_ms,zvd_settling_ms", 0), 0u) << csv;
+    EXPECT_EQ(csv.rfind("omega_error_pct,optimal_settling_ms,robust_5_settling_ms,robust_10_settling_ms,"
+                        "robust_20_settling_ms,zv_settling_ms,zvd_settling_ms",
+                        0),
+              0u)
+        << csv;
     const auto png = out() / ("robustness_" + std::string(plant) + ".png");
     const std::string bytes = read_text(png);
     EXPECT_GT(bytes.size(), 1000u) << png;

@@ -8,12 +8,14 @@
 #include <cmath>
 #include <cstdio>
 #include <map>
+#include <numbers>
 #include <optional>
 #include <string_view>
 #include <vector>
 
 #include "ldm/host/text.hpp"
 #include "ldm/profile.hpp"
+#include "ldm/robust/staged.hpp"
 #include "ldm/shaping/shapers.hpp"
 #include "plant_file.hpp"
 
@@ -90,6 +92,7 @@ struct Flags {
   std::string from_mm = "0", target_mm, profile = "optimal";
   std::string t1_ms = "20", t2_ms = "8", t3_ms = "2";  // the paper's timings
   std::string stages, moves, duration_ms, csv, true_scale;
+  std::string robust_omega_pct = "10", robust_zeta_pct = "0";
   bool json = false;
   std::string out_dir = "paper-out";
   std::string robustness_out = "robustness-out", robustness_points = "41";
@@ -205,9 +208,12 @@ ProfileKind kind_of(const std::string& name) {
   };
   const auto it = kinds.find(name);
   if (it != kinds.end()) return it->second;
+  if (name == "robust") return ProfileKind::robust;
   if (shaping::kind_named(name)) return ProfileKind::shaped;
-  fail("--profile: must be single, dual, triple, quadruple, optimal, zv, zvd, ei, mzv or 2hump_ei (got '" +
-       name + "')");
+  fail(
+      "--profile: must be single, dual, triple, quadruple, optimal, robust, zv, zvd, ei, mzv or 2hump_ei "
+      "(got '" +
+      name + "')");
 }
 
 // --true-scale "mass=1.1,damping=0.8,...": any subset of the four keys, each once, each factor in
@@ -334,6 +340,22 @@ SimOptions build(const Flags& f) {
       parts.push_back({"--profile", std::round(impulses.back().t_s / c.tick_s)});
     }
   }
+  if (c.kind == ProfileKind::robust) {
+    if (was_given(f, "--moves"))
+      fail("--profile robust: plans one move from rest; cannot be combined with --moves");
+    c.robust_omega_pct = number_of("--robust-omega-pct", f.robust_omega_pct);
+    c.robust_zeta_pct = number_of("--robust-zeta-pct", f.robust_zeta_pct);
+    if (std::string bad = robust::check_uncertainty(c.robust_omega_pct, 0.0); !bad.empty())
+      fail("--robust-omega-pct: " + bad);
+    if (std::string bad = robust::check_uncertainty(0.0, c.robust_zeta_pct); !bad.empty())
+      fail("--robust-zeta-pct: " + bad);
+    // The robust move lasts about two periods of the slowest plant of the set at most.
+    const double w_low = spec.omega_urad_s * 1e-6 * (1.0 - c.robust_omega_pct / 100.0);
+    parts.push_back({"--profile", std::round(2.0 * 2.0 * std::numbers::pi / w_low / c.tick_s)});
+  } else {
+    for (const char* flag : {"--robust-omega-pct", "--robust-zeta-pct"})
+      if (was_given(f, flag)) fail(std::string(flag) + ": only --profile robust uses it");
+  }
   if (was_given(f, "--true-scale")) c.true_scale = parse_true_scale(f.true_scale);
   const int used = timings_used(c.kind);
   const std::string* timing_text[] = {&f.t1_ms, &f.t2_ms, &f.t3_ms};
@@ -456,6 +478,11 @@ limit for t2, drive again for t3, then hold at target/gain; optimal is the time-
   shaper's impulses, their times rounded to whole ticks (which detunes it by up to half a tick per
   impulse), played as explicit stages (at most 24). The amplitudes are positive and sum to 1, so the
   shaped duty stays within the duty limit and ends on the same hold. One move from rest at t = 0.
+--profile robust [--robust-omega-pct P] [--robust-zeta-pct Z]: the fastest profile of at most 18
+  stages (the firmware's capacity) within the duty limit that settles every plant with omega within
+  +-P % and zeta within +-Z % of the model's inside +-2 % for ever, overshooting by at most 1 %
+  (host/robust: a minimax LP over 9 x 3 sampled plants with GLPK, a few seconds; see the README).
+  One move from rest at t = 0. No such profile: exit 2 with the reason.
 --true-scale "mass=1.1,damping=0.8,stiffness=0.97,force-constant=1.02": model error. The simulated
   plant's parameters are scaled (any subset of the keys, factors in (0, 10]); the firmware keeps the
   calibration of the plant as given (default, --plant and the flags), so it plans for the wrong
@@ -479,6 +506,7 @@ Examples:
   ldm-sim --stages 55:20,15 --inductance 0 --back-emf 0 --friction 0
   ldm-sim --moves 0:10,15:4
   ldm-sim --profile zvd --target-mm 5 --true-scale mass=1.1
+  ldm-sim --profile robust --robust-omega-pct 10 --target-mm 5 --true-scale mass=0.83
   ldm-sim paper --out paper-out
   ldm-sim robustness --out robustness-out)";
 
@@ -524,8 +552,14 @@ ParseResult parse(int argc, const char* const* argv) {
   const char* move_group = "Move";
   add("--from-mm", f.from_mm, "MM", "start at rest here (default 0)", move_group);
   add("--target-mm", f.target_mm, "MM", "target position", move_group);
-  add("--profile", f.profile, "single|dual|triple|quadruple|optimal|zv|zvd|ei|mzv|2hump_ei",
-      "profile kind (default optimal); zv..2hump_ei: the optimal move input-shaped (see below)", move_group);
+  add("--profile", f.profile, "single|dual|triple|quadruple|optimal|robust|zv|zvd|ei|mzv|2hump_ei",
+      "profile kind (default optimal); robust: settles across an uncertainty set (see below); zv..2hump_ei: "
+      "the optimal move input-shaped",
+      move_group);
+  add("--robust-omega-pct", f.robust_omega_pct, "P",
+      "--profile robust: the model's omega may be off by up to +-P % (0..50, default 10)", move_group);
+  add("--robust-zeta-pct", f.robust_zeta_pct, "Z",
+      "--profile robust: the model's zeta may be off by up to +-Z % (0..50, default 0)", move_group);
   add("--t1-ms", f.t1_ms, "MS", "first stage of dual/triple/quadruple (default 20, the paper's)", move_group);
   add("--t2-ms", f.t2_ms, "MS", "reversal stage of triple/quadruple (default 8)", move_group);
   add("--t3-ms", f.t3_ms, "MS", "second drive stage of quadruple (default 2)", move_group);

@@ -122,6 +122,14 @@ nlohmann::json json_report(const SimOptions& options, const RunResult& result,
                    {"zeta", result.shaper_zeta},
                    {"impulses", impulses}};
   }
+  if (c.kind == ProfileKind::robust) {
+    j["robust"] = {{"omega_pct", c.robust_omega_pct},
+                   {"zeta_pct", c.robust_zeta_pct},
+                   {"design_settling_s", result.robust.design_settle_s},
+                   {"block_s", result.robust.block_s},
+                   {"design_plants", result.robust.design_plants},
+                   {"lp_solves", result.robust.lp_solves}};
+  }
   j["true_scale"] = {{"mass", c.true_scale.mass},
                      {"damping", c.true_scale.damping},
                      {"stiffness", c.true_scale.stiffness},
@@ -189,6 +197,16 @@ std::string summary_text(const SimOptions& options, const RunResult& result,
     for (const shaping::Impulse& i : result.impulses)
       out += format(" %.4f", i.a) + format(" at %.2f ms,", i.t_s * 1e3);
     out.back() = '\n';
+  }
+  if (c.kind == ProfileKind::robust) {
+    out += format("robust profile for omega +-%g %%", c.robust_omega_pct) +
+           format(", zeta +-%g %% of the model's: ", c.robust_zeta_pct) +
+           format("every one of %g sampled plants settled by ",
+                  static_cast<double>(result.robust.design_plants)) +
+           format("%.1f ms from its first stage", result.robust.design_settle_s * 1e3) +
+           format(" (blocks of %.1f ms; ", result.robust.block_s * 1e3) +
+           format("%g LPs in ", static_cast<double>(result.robust.lp_solves)) +
+           format("%.2f s)\n", result.robust.solve_time_s);
   }
   for (std::size_t i = 0; i < result.profiles.size(); ++i) {
     const PlayedProfile& p = result.profiles[i];

@@ -73,18 +73,22 @@ std::vector<PlantCase> plants() {
   return {def, lt};
 }
 
-// ---- Extension point: the rows --------------------------------------------------------------
-// A profile of the table. The robust profile (the minimax planner, not built yet) is one more
-// entry here once it is a ProfileKind the runner plays.
+// ---- The rows --------------------------------------------------------------------------------
+// A profile of the table: robust_P is host/robust's planner for omega within +-P % (zeta as
+// calibrated), as `ldm-sim --profile robust --robust-omega-pct P` plays it.
 struct ProfileCase {
   std::string name;
   ProfileKind kind = ProfileKind::optimal;
   shaping::Kind shaper = shaping::Kind::zvd;
   bool paper_timings = false;  // quadruple: t1 20, t2 8, t3 2 ms
+  double robust_pct = 0.0;     // robust: the omega uncertainty designed for
 };
 
 std::vector<ProfileCase> profiles() {
   return {{"optimal", ProfileKind::optimal},
+          {"robust_5", ProfileKind::robust, shaping::Kind::zvd, false, 5.0},
+          {"robust_10", ProfileKind::robust, shaping::Kind::zvd, false, 10.0},
+          {"robust_20", ProfileKind::robust, shaping::Kind::zvd, false, 20.0},
           {"zv", ProfileKind::shaped, shaping::Kind::zv},
           {"zvd", ProfileKind::shaped, shaping::Kind::zvd},
           {"ei", ProfileKind::shaped, shaping::Kind::ei},
@@ -124,6 +128,8 @@ RunConfig config_for(const PlantCase& p, const ProfileCase& c, double mass_scale
     r.t2_s = 80 * r.tick_s;
     r.t3_s = 20 * r.tick_s;
   }
+  r.robust_omega_pct = c.robust_pct;
+  r.robust_zeta_pct = 0.0;
   r.true_scale.mass = mass_scale;
   r.moves = {MoveCommand{0.0, p.target_m}};
   r.duration_s = p.duration_s;

@@ -1,14 +1,19 @@
 // The simulator's closed loop: firmware controller -> fake bridge -> host plant, tick by tick.
 #include "ldm/sim/runner.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <memory>
+#include <mutex>
 #include <sstream>
 #include <stdexcept>
+#include <utility>
+#include <vector>
 
 #include "ldm/app.hpp"
 #include "ldm/hal/lock.hpp"
 #include "ldm/planner.hpp"
+#include "ldm/robust/staged.hpp"
 
 namespace ldm::sim {
 namespace {
@@ -44,7 +49,8 @@ Command command_for(const RunConfig& c, double target_m) {
     case ProfileKind::quadruple: cmd.profile = MoveProfile::quadruple; break;
     case ProfileKind::optimal:
     case ProfileKind::stages:
-    case ProfileKind::shaped: cmd.profile = MoveProfile::optimal; break;
+    case ProfileKind::shaped:
+    case ProfileKind::robust: cmd.profile = MoveProfile::optimal; break;
   }
   return cmd;
 }
@@ -104,6 +110,59 @@ std::string shaped_profile(const RunConfig& c, const Model& model, State start, 
   out = Profile{};
   for (const Stage& st : q16) {
     if (!out.push(st.duty, st.length)) return "shaped profile: a duty beyond +-100 %";
+  }
+  return {};
+}
+
+// The robust profile of a move from rest at `start_m` (held by hold_before) to `target_m`: host/robust's
+// planner for the firmware's model (w, zeta and gain as the firmware holds them) and the run's
+// uncertainty set. The planner is deterministic, so one plan serves every run with the same
+// request (ldm-sim robustness replays one calibration on many true plants): plans are kept per
+// request. Empty string, or the reason; bad_input tells the two exits apart.
+std::string robust_profile(const RunConfig& c, const Model& model, double start_m, double target_m,
+                           Profile& out, RunResult& r, bool& bad_input) {
+  const ModelSpec& spec = model.spec();
+  robust::RobustRequest rq;
+  rq.omega_rad_s = spec.omega_urad_s * 1e-6;
+  rq.zeta = spec.zeta_ppm * 1e-6;
+  rq.gain_m_per_duty = spec.gain_nm_per_duty * 1e-9;
+  rq.omega_pct = c.robust_omega_pct;
+  rq.zeta_pct = c.robust_zeta_pct;
+  rq.duty_limit = c.duty_max;
+  rq.tick_s = c.tick_s;
+  rq.start_m = start_m;
+  rq.target_m = target_m;
+  rq.max_stages = Profile::kCapacity;
+  static std::mutex mutex;
+  static std::vector<std::pair<robust::RobustRequest, robust::RobustPlan>> plans;
+  const auto same = [&](const robust::RobustRequest& a) {
+    return a.omega_rad_s == rq.omega_rad_s && a.zeta == rq.zeta && a.gain_m_per_duty == rq.gain_m_per_duty &&
+           a.omega_pct == rq.omega_pct && a.zeta_pct == rq.zeta_pct && a.duty_limit == rq.duty_limit &&
+           a.tick_s == rq.tick_s && a.start_m == rq.start_m && a.target_m == rq.target_m &&
+           a.max_stages == rq.max_stages && a.band == rq.band && a.overshoot == rq.overshoot;
+  };
+  robust::RobustPlan plan;
+  {
+    const std::lock_guard<std::mutex> lock(mutex);
+    const auto it = std::find_if(plans.begin(), plans.end(), [&](const auto& p) { return same(p.first); });
+    if (it != plans.end()) plan = it->second;
+  }
+  if (!plan.ok && plan.error.empty()) {
+    plan = robust::plan_robust(rq);
+    const std::lock_guard<std::mutex> lock(mutex);
+    if (plans.size() >= 64) plans.erase(plans.begin());
+    plans.emplace_back(rq, plan);
+  }
+  if (!plan.ok) {
+    bad_input = plan.bad_input;
+    return "--profile robust: " + plan.error;
+  }
+  r.robust = {plan.settle_s, static_cast<double>(plan.block_ticks) * c.tick_s, plan.design.size(),
+              plan.lp_solves, plan.solve_time_s};
+  out = Profile{};
+  for (const robust::StagedStage& st : plan.stages) {
+    if (!out.push(to_duty(st.duty), Ticks{st.ticks}))
+      return "robust profile: more stages than the firmware holds";
   }
   return {};
 }
@@ -233,7 +292,21 @@ static RunResult run_checked(const RunConfig& c) {
   // a scaled stiffness or force constant the two differ, as they would on a real drive).
   const double x0 = truth.gain_m_per_duty() == gain ? c.from_m : hold0 * truth.gain_m_per_duty();
   plant->reset(host::PlantState{x0, 0.0, hold0 * truth.supply_v / truth.resistance_ohm});
-  Profile shaped;
+  Profile shaped;  // the shaped or robust profile
+  if (c.kind == ProfileKind::robust) {
+    if (c.moves.size() != 1 || c.moves.front().t_s != 0.0) {
+      r.error = "--profile robust: plans one move from rest at t = 0";
+      return r;
+    }
+    bool bad_input = false;
+    if (std::string bad =
+            robust_profile(c, model.value(), c.from_m, c.moves.front().target_m, shaped, r, bad_input);
+        !bad.empty()) {
+      r.error = bad;
+      r.runtime_failure = !bad_input;
+      return r;
+    }
+  }
   if (c.kind == ProfileKind::shaped) {
     if (c.moves.size() != 1 || c.moves.front().t_s != 0.0) {
       r.error = std::string{"--profile "} + shaping::name(c.shaper) + ": shapes one move from rest at t = 0";
@@ -269,7 +342,7 @@ static RunResult run_checked(const RunConfig& c) {
           }
         }
         sent = app.submit_play(stages);
-      } else if (c.kind == ProfileKind::shaped) {
+      } else if (c.kind == ProfileKind::shaped || c.kind == ProfileKind::robust) {
         sent = app.submit_play(shaped);  // played as given, like --stages
       } else {
         sent = app.submit(command_for(c, mv.target_m));

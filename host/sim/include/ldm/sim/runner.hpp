@@ -2,6 +2,7 @@
 // estimator every target runs) drives the fake bridge, whose applied duty feeds the host plant.
 #pragma once
 
+#include <cstddef>
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -14,8 +15,10 @@
 namespace ldm::sim {
 
 // shaped: the optimal move (as the firmware plans it from rest) convolved with an input shaper
-// tuned to the firmware's model, played as explicit stages.
-enum class ProfileKind { single, dual, triple, quadruple, optimal, stages, shaped };
+// tuned to the firmware's model, played as explicit stages. robust: host/robust's planner for the
+// firmware's model and an uncertainty set (RunConfig::robust_omega_pct, robust_zeta_pct), played
+// as explicit stages.
+enum class ProfileKind { single, dual, triple, quadruple, optimal, stages, shaped, robust };
 
 // Model error: factors on the simulated plant's parameters. The firmware keeps the calibration
 // of the unscaled plant (RunConfig::plant), as a drive calibrated once and then run with a
@@ -55,6 +58,8 @@ struct RunConfig {
   double t1_s = 0.0, t2_s = 0.0, t3_s = 0.0;  // timings of the paper's kinds
   std::vector<StageSpec> stages;              // for ProfileKind::stages
   shaping::Kind shaper = shaping::Kind::zvd;  // for ProfileKind::shaped
+  double robust_omega_pct = 10.0;             // for ProfileKind::robust: omega within +-P %
+  double robust_zeta_pct = 0.0;               // and zeta within +-Z % of the model's
   TrueScale true_scale;                       // the simulated plant only, never the calibration
   std::vector<MoveCommand> moves;             // at least one
   double duration_s = 0.2;
@@ -85,6 +90,15 @@ struct RunResult {
   // ProfileKind::shaped: the shaper's impulses as played, their times rounded to whole ticks.
   std::vector<shaping::Impulse> impulses;
   double shaper_omega_rad_s = 0.0, shaper_zeta = 0.0;  // what the shaper was tuned to (the model)
+  // ProfileKind::robust: the planner's figures (its design set's worst settling from the first
+  // stage, the block length, its LPs and wall-clock time).
+  struct Robust {
+    double design_settle_s = 0.0;
+    double block_s = 0.0;
+    std::size_t design_plants = 0;
+    std::size_t lp_solves = 0;
+    double solve_time_s = 0.0;
+  } robust;
   host::PlantWork work;  // what the plant model computed (integrator steps): bounded, see --help
   std::string error;     // empty on success; else one line naming the problem
   // With an error: true when the run broke down (a numerical failure of the plant model, out
