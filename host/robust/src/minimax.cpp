@@ -14,6 +14,7 @@
 #include <utility>
 
 #include "discrete.hpp"
+#include "glpk_verdict.hpp"
 
 namespace ldm::robust {
 namespace {
@@ -223,18 +224,8 @@ class Search {
     parm.msg_lev = GLP_MSG_OFF;
     parm.tol_bnd = 1e-9;
     ++solves_;
-    const int ret = glp_simplex(lp, &parm);
-    if (ret == GLP_ENOPFS) return false;  // the presolver proved it infeasible
-    if (ret != 0) {
-      error_ = "glp_simplex failed with code " + std::to_string(ret);
-      return std::nullopt;
-    }
-    const int status = glp_get_status(lp);
-    if (status == GLP_NOFEAS || status == GLP_INFEAS) return false;
-    if (status != GLP_OPT && status != GLP_FEAS) {
-      error_ = "glp_simplex ended with status " + std::to_string(status);
-      return std::nullopt;
-    }
+    const std::optional<bool> verdict = detail::simplex_verdict(lp, glp_simplex(lp, &parm), &error_);
+    if (!verdict || !*verdict) return verdict;
     duty->assign(n_, 0.0);
     for (std::size_t k = 0; k < n_; ++k)
       (*duty)[k] = std::clamp(glp_get_col_prim(lp, ucol(k)), -pr_.duty_limit, pr_.duty_limit);

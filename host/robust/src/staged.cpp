@@ -14,6 +14,7 @@
 #include <sstream>
 
 #include "discrete.hpp"
+#include "glpk_verdict.hpp"
 
 namespace ldm::robust {
 namespace {
@@ -180,19 +181,8 @@ class BlockLp {
       parm.meth = GLP_PRIMAL;
       ++solves_;
       ret = glp_simplex(lp, &parm);
-      if (ret == GLP_ENOPFS || ret == GLP_ENODFS) return false;  // the presolver's infeasible verdict
     }
-    if (ret != 0) {
-      error_ = "glp_simplex failed with code " + std::to_string(ret);
-      return std::nullopt;
-    }
-    const int status = glp_get_status(lp);
-    if (status == GLP_NOFEAS || status == GLP_INFEAS) return false;
-    if (status != GLP_OPT && status != GLP_FEAS) {
-      error_ = "glp_simplex ended with status " + std::to_string(status);
-      return std::nullopt;
-    }
-    return true;
+    return detail::simplex_verdict(lp, ret, &error_);
   }
 
   void build() {
