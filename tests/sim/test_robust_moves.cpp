@@ -8,7 +8,8 @@
 //   over the same plants, overshoot at most 1 % on every one of them;
 // - the same with a zeta uncertainty, and for a move down from a held start;
 // - the price of robustness on the default plant (the robust move at +-10 % at the nominal plant
-//   against the optimal move), printed;
+//   against the optimal move), printed, and the robust plan within 1.15 x the minimax bound of
+//   the firmware's model of that plant (the price is the set's);
 // - the planner's refusals: an uncertainty outside 0..50 %, an undamped model, a target the limit
 //   cannot hold, no staged profile that can settle the set (all bad input, nothing planned).
 #include <gtest/gtest.h>
@@ -195,6 +196,10 @@ TEST(RobustMoves, ZetaUncertaintyAndAMoveDownFromAHeldStart) {
   EXPECT_LE(over, 1.0);
 }
 
+// The price of robustness on the default plant, and that it is the set's, not the planner's: the
+// minimax bound on the firmware's model of it over the set's two extreme plants (omega -10 % and
+// +10 %: a lower bound on the bound over any sample of the set that contains them, each plant
+// only adds constraints) against the robust plan's design settling.
 TEST(RobustMoves, ThePriceOfRobustnessOnTheDefaultPlant) {
   const host::PlantParams plant = host::default_plant();
   const Outcome opt =
@@ -207,6 +212,29 @@ TEST(RobustMoves, ThePriceOfRobustnessOnTheDefaultPlant) {
   EXPECT_TRUE(std::isfinite(opt.settling_s));
   EXPECT_TRUE(std::isfinite(rob.settling_s));
   EXPECT_LE(rob.overshoot_pct, 1.0);
+
+  ModelSpec spec;
+  ASSERT_EQ(model_spec_for(plant, 100e-6, spec), "");
+  robust::RobustRequest rq;
+  rq.omega_rad_s = spec.omega_urad_s * 1e-6;
+  rq.zeta = spec.zeta_ppm * 1e-6;
+  rq.gain_m_per_duty = spec.gain_nm_per_duty * 1e-9;
+  rq.omega_pct = 10.0;
+  rq.duty_limit = host::default_duty_max();
+  rq.target_m = 10e-3;
+  const robust::RobustPlan plan = robust::plan_robust(rq);
+  ASSERT_TRUE(plan.ok) << plan.error;
+  robust::MinimaxProblem p;
+  for (const double f : {-1.0, 1.0})
+    p.plants.push_back({rq.omega_rad_s * (1.0 + 0.1 * f), rq.zeta, rq.gain_m_per_duty});
+  p.duty_limit = rq.duty_limit;
+  p.target_m = rq.target_m;
+  p.horizon_ticks = 1200;
+  const robust::MinimaxResult bound = robust::minimax_settling(p);
+  ASSERT_TRUE(bound.feasible) << bound.error;
+  figure("robust_moves_default_minimax_bound_10pct", bound.settle_s * 1e3, "ms", "NONE");
+  figure("robust_moves_default_robust10_design_to_bound", plan.settle_s / bound.settle_s, "", "1.15");
+  EXPECT_LE(plan.settle_s, 1.15 * bound.settle_s);
 }
 
 TEST(RobustMoves, RefusalsAreBadInputAndPlanNothing) {

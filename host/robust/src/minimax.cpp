@@ -224,7 +224,17 @@ class Search {
     parm.msg_lev = GLP_MSG_OFF;
     parm.tol_bnd = 1e-9;
     ++solves_;
-    const std::optional<bool> verdict = detail::simplex_verdict(lp, glp_simplex(lp, &parm), &error_);
+    int ret = glp_simplex(lp, &parm);
+    if (ret != 0 && ret != GLP_ENOPFS) {
+      // The warm basis gone ill-conditioned (GLP_EFAIL after many bound changes): once more from
+      // scratch, the presolver and the primal simplex, as the cold start does.
+      glp_std_basis(lp);
+      parm.presolve = GLP_ON;
+      parm.meth = GLP_PRIMAL;
+      ++solves_;
+      ret = glp_simplex(lp, &parm);
+    }
+    const std::optional<bool> verdict = detail::simplex_verdict(lp, ret, &error_);
     if (!verdict || !*verdict) return verdict;
     duty->assign(n_, 0.0);
     for (std::size_t k = 0; k < n_; ++k)

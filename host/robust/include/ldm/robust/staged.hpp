@@ -20,9 +20,8 @@
 // stay inside them too (the tests check plants the planner was not designed on). Every verdict
 // is checked by replaying the profile on the design plants for ever (the free response's energy
 // norm, as for host/robust's bound).
-// The blocks are uniform: on the lightly damped plant that costs little (1.11 x the bound at
-// +-10 %), on the heavily damped default plant more (a bang-bang move's switch times fall on a
-// coarse grid); a non-uniform grid is the next step.
+// The blocks are uniform; at omega +-10 % that costs 1.11 x the minimax bound on the lightly
+// damped plant and 1.03 x on the default plant's model (tests/sim/test_robust_moves.cpp).
 // Where it runs: on the host (ldm-sim, ldm-node, ldmd, ldmctl), not in the firmware: the LP has
 // thousands of rows, far beyond the generator's budget and a Cortex-M3's RAM.
 #pragma once
