@@ -16,6 +16,9 @@ if(LDM_SANITIZE_THREAD)
   # ldmd's tick thread and main thread on its board (host/ldmd/src/board.hpp).
   ldm_add_test(test_daemon_concurrency SOURCES host/test_daemon_concurrency.cpp
     LIBS ldmd_board ldm_hal_fake ldm_sim)
+  # The robust profile's planner thread, the node's main loop and the tick thread.
+  ldm_add_test(test_robust_planner SOURCES host/test_robust_planner.cpp
+    LIBS ldm_node_robust ldm_node_params ldm_hal_fake ldm_plant ldm_sim ldm_runtime)
   return()
 endif()
 add_subdirectory(firmware)

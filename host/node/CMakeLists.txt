@@ -11,7 +11,13 @@ add_library(ldm_node_params STATIC src/param_file.cpp)
 target_include_directories(ldm_node_params PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(ldm_node_params PUBLIC ldm_firmware ldm_runtime ldm_hal_fake ldm_plant PRIVATE tomlplusplus::tomlplusplus)
 
+# The robust profile's planner (Move profile 5) for the CAN node of ldm-node and ldmd: host/robust's
+# LP on a worker thread (ldm/node/robust_planner.hpp).
+add_library(ldm_node_robust STATIC src/robust_planner.cpp)
+target_include_directories(ldm_node_robust PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_link_libraries(ldm_node_robust PUBLIC ldm_firmware ldm_robust Threads::Threads)
+
 add_executable(ldm-node src/main.cpp src/options.cpp)
-target_link_libraries(ldm-node PRIVATE ldm_node_params ldm_runtime ldm_plant_file ldm_sim ldm_hal_linux ldm_host_text CLI11::CLI11
+target_link_libraries(ldm-node PRIVATE ldm_node_params ldm_node_robust ldm_runtime ldm_plant_file ldm_sim ldm_hal_linux ldm_host_text CLI11::CLI11
                       nlohmann_json::nlohmann_json Threads::Threads)
 target_compile_definitions(ldm-node PRIVATE LDM_VERSION="${PROJECT_VERSION}")

@@ -64,8 +64,9 @@ def main(argv):
     timeout_s = float(argv[6]) if len(argv) == 7 else 20.0
     ok = True
     with can.Bus(interface="socketcan", channel=channel) as bus:
-        # Move: target_um int32 (bits 0..31), profile uint8 (bits 32..39), 5 bytes.
-        move = struct.pack("<iB", target_um, 0)
+        # Move: target_um int32 (bits 0..31), profile uint8 (bits 32..39), robust_omega_pct and
+        # robust_zeta_pct uint8 (bits 40..47, 48..55; 0 but for the robust profile), 7 bytes.
+        move = struct.pack("<iBBB", target_um, 0, 0, 0)
         bus.send(data_frame(node, MOVE, move))
         sent = time.monotonic()
         print(f"python_client: sent Move {frame_id(node, MOVE):03X}#{move.hex().upper()} (to {target_um} um)")

@@ -148,7 +148,7 @@ echo "$prog: 1. move 10 --wait: at $pos um, done in $elapsed s"
 dump_lines
 mark=$ndump
 bg_ctl move2a --timeout-s 30 move -10 --profile quadruple --t1-ms 2000 --t2-ms 1 --t3-ms 2000
-printf -v mf '024#%s04' F0D8FFFF # -10000 um, profile 4 (quadruple)
+printf -v mf '024#%s040000' F0D8FFFF # -10000 um, profile 4 (quadruple), no uncertainty
 wait_after "$mark" " $mf\$" 30 || fail "the Move to -10 mm ($mf) is not on the bus within 30 s"
 first=$found
 wait_moving "$first" 2 # under way

@@ -87,7 +87,7 @@ start_dump "$work/dump1"
 node_pid=$!
 pids+=("$node_pid")
 wait_for "$work/dump1" ' 021#' 20 || fail "no heartbeat (021#) within 20 s of the start"
-cansend vcan0 024#8813000000 # Move node 1 to 5000 um, profile optimal
+cansend vcan0 024#88130000000000 # Move node 1 to 5000 um, profile optimal (7 bytes)
 # Heartbeat: state 1 (idle), fault 0, move_done 1.
 wait_for "$work/dump1" ' 021#010001' 20 || fail "no heartbeat 'idle, move done' within 20 s of the Move"
 cansend vcan0 02C# # SaveParams
@@ -119,10 +119,10 @@ start_dump "$work/dump2"
 node_pid=$!
 pids+=("$node_pid")
 wait_for "$work/dump2" ' 021#' 20 || fail "no heartbeat (021#) within 20 s of the start (scenario 2)"
-cansend vcan0 044#8813000000      # Move for node 2: the kernel's filter keeps it from node 1
-cansend vcan0 00000024#8813000000 # the same id as a 29-bit frame: not passed either
-cansend vcan0 004#8813000000      # Move on the broadcast id: Error reason 11 (not_broadcast)
-cansend vcan0 024#60EA000000      # Move to 60 mm: beyond the limit's hold, Error reason 4
+cansend vcan0 044#88130000000000      # Move for node 2: the kernel's filter keeps it from node 1
+cansend vcan0 00000024#88130000000000 # the same id as a 29-bit frame: not passed either
+cansend vcan0 004#88130000000000      # Move on the broadcast id: Error reason 11 (not_broadcast)
+cansend vcan0 024#60EA0000000000      # Move to 60 mm: beyond the limit's hold, Error reason 4
 wait_for "$work/dump2" ' 023#040B' 20 || fail "no Error (not_broadcast) for a broadcast Move"
 wait_for "$work/dump2" ' 023#0404' 20 || fail "no Error (not_holdable) for a Move to 60 mm"
 sleep 0.5 # time to plan and play, had anything been taken
@@ -146,7 +146,7 @@ start_dump "$work/dump3"
 node_pid=$!
 pids+=("$node_pid")
 wait_for "$work/dump3" ' 021#' 20 || fail "no heartbeat (021#) within 20 s of the start (scenario 3)"
-cansend vcan0 024#8813000000
+cansend vcan0 024#88130000000000
 wait_for "$work/dump3" ' 021#010001' 20 || fail "no heartbeat 'idle, move done' (scenario 3)"
 cansend vcan0 20000004#0010000000000000 # CAN_ERR_CRTL, RX passive
 wait_for "$work/err3" '^ldm-node: vcan0: error passive$' 20 || fail "error passive not seen"

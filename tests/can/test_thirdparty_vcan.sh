@@ -2,7 +2,7 @@
 # Third-party tools against ldm-node on a (virtual) CAN bus, inside user-mode Linux, one boot:
 #   1. can-utils' cansend: frames computed here by hand from docs/can/protocol.md's layout (ids
 #      node << 5 | command, little-endian signals) are understood: a Move to 5 mm (the document's
-#      example 024#8813000000), a remote Status frame answered with the document's example Status,
+#      example 024#88130000000000), a remote Status frame answered with the document's example Status,
 #      a SetParam heartbeat_ms 50 answered with its ParamValue;
 #   2. a python-can client written from protocol.md alone (python_client.py): moves node 1 to
 #      3 mm, waits for a heartbeat "idle, move done", reads the Status by a remote frame (within
@@ -61,11 +61,12 @@ le() { # le BYTES VALUE: hex = VALUE as BYTES little-endian bytes (two's complem
 ident() { printf -v id '%03X' $((node << 5 | $1)); } # ident COMMAND: id
 
 # ---- 1. cansend
-# Move (0x04), 5 bytes: target_um int32 = 5000, profile uint8 = 0 (optimal).
+# Move (0x04), 7 bytes: target_um int32 = 5000, profile uint8 = 0 (optimal), robust_omega_pct and
+# robust_zeta_pct uint8 = 0.
 ident 0x04
 le 4 5000
-move="$id#${hex}00"
-[ "$move" = 024#8813000000 ] || fail "the Move computed from the layout is $move, protocol.md's example says 024#8813000000"
+move="$id#${hex}000000"
+[ "$move" = 024#88130000000000 ] || fail "the Move computed from the layout is $move, protocol.md's example says 024#88130000000000"
 dump_lines
 mark=$ndump
 cansend vcan0 "$move"

@@ -186,10 +186,11 @@ abs() {
   a=$1
   [ "$a" -ge 0 ] || a=$((-a))
 }
-# The Move's target_um is an int32, little-endian, then the profile byte (00: optimal).
+# The Move's target_um is an int32, little-endian, then the profile byte (00: optimal) and the
+# robust profile's two uncertainty bytes (0 for the other profiles).
 move_frame() {
   local x id
   printf -v id '%03X' $(($1 << 5 | 0x04))
   printf -v x '%08X' $(($2 & 0xFFFFFFFF))
-  mf="$id#${x:6:2}${x:4:2}${x:2:2}${x:0:2}00"
+  mf="$id#${x:6:2}${x:4:2}${x:2:2}${x:0:2}000000"
 }

@@ -173,8 +173,8 @@ TEST(CanTable, SignalsFitTheirMessageAndDoNotOverlap) {
       }
     }
   }
-  std::printf("figure can_table_signals_checked %d signals (limit 24)\n", signals);
-  EXPECT_EQ(signals, 24);
+  std::printf("figure can_table_signals_checked %d signals (limit 26)\n", signals);
+  EXPECT_EQ(signals, 26);
 }
 
 TEST(CanTable, NamesAndParametersMatchTheirEnums) {
@@ -305,8 +305,8 @@ TEST(CanCodec, ValuesJustOutsideTheirRangeAreRefusedWithTheSignalsIndex) {
   f = pack(message_of(Cmd::move), 1, {kMaxTargetUm + 1, 0});
   EXPECT_FALSE(decode<Move>(f).ok());
   EXPECT_EQ(decode<Move>(f).bad, 0);
-  std::printf("figure can_codec_out_of_range_values %d values (limit 16)\n", refused);
-  EXPECT_EQ(refused, 16);
+  std::printf("figure can_codec_out_of_range_values %d values (limit 18)\n", refused);
+  EXPECT_EQ(refused, 18);
 }
 
 void expect_frame(const CanFrame& f, std::uint16_t id, std::vector<std::uint8_t> bytes) {
@@ -317,10 +317,12 @@ void expect_frame(const CanFrame& f, std::uint16_t id, std::vector<std::uint8_t>
 
 TEST(CanCodec, KnownFramesAreBitExact) {
   // Move{5000 um, optimal} to node 1: id 1 << 5 | 4 = 0x024; 5000 = 0x00001388 little-endian,
-  // then the profile byte.
-  expect_frame(encode(1, Move{5000, 0}), 0x024, {0x88, 0x13, 0x00, 0x00, 0x00});
+  // then the profile byte and the two uncertainty bytes (0).
+  expect_frame(encode(1, Move{5000, 0}), 0x024, {0x88, 0x13, 0x00, 0x00, 0x00, 0x00, 0x00});
   // Move{-3000, single} to node 2: id 0x044; -3000 = 0xFFFFF448.
-  expect_frame(encode(2, Move{-3000, 1}), 0x044, {0x48, 0xF4, 0xFF, 0xFF, 0x01});
+  expect_frame(encode(2, Move{-3000, 1}), 0x044, {0x48, 0xF4, 0xFF, 0xFF, 0x01, 0x00, 0x00});
+  // Move{-2500 um, robust, omega +-10 %, zeta +-50 %}: -2500 = 0xFFFFF63C, 5, 10 = 0x0A, 50 = 0x32.
+  expect_frame(encode(1, Move{-2500, 5, 10, 50}), 0x024, {0x3C, 0xF6, 0xFF, 0xFF, 0x05, 0x0A, 0x32});
   // Stages{index 1, count 3, -60.00 %, 1000 us}: byte 0 = 1 | 3 << 4 = 0x31; -6000 = 0xE890;
   // 1000 = 0x000003E8.
   expect_frame(encode(1, Stages{1, 3, -6000, 1000}), 0x026, {0x31, 0x90, 0xE8, 0xE8, 0x03, 0x00, 0x00});
@@ -342,6 +344,50 @@ TEST(CanCodec, KnownFramesAreBitExact) {
   expect_frame(encode(kBroadcast, Estop{}), 0x002, {});
   // Node 63's ParamValue: id 63 << 5 | 0x0B = 0x7EB.
   expect_frame(encode(63, ParamValue{9, 63}), 0x7EB, {0x09, 0x00, 0x3F, 0x00, 0x00, 0x00});
+}
+
+// Move's robust fields (protocol version 2): every value 0..50 of each round-trips with the other
+// at its ends, 51..255 is refused naming the field (signal 2 or 3), and version 1's 5-byte Move is
+// wrong_length.
+TEST(CanCodec, MoveRobustFieldsRoundTripAndAreChecked) {
+  int round_trips = 0, refused = 0;
+  for (int profile = 0; profile <= 5; ++profile) {
+    for (int pct = 0; pct <= 255; ++pct) {
+      for (int other : {0, 50}) {
+        for (int field = 0; field < 2; ++field) {
+          Move m{-1'073'741 + pct * 4001, static_cast<std::uint8_t>(profile), 0, 0};
+          (field == 0 ? m.robust_omega_pct : m.robust_zeta_pct) = static_cast<std::uint8_t>(pct);
+          (field == 0 ? m.robust_zeta_pct : m.robust_omega_pct) = static_cast<std::uint8_t>(other);
+          const CanFrame f = encode(3, m);
+          ASSERT_EQ(f.len, 7);
+          EXPECT_EQ(f.data[5], m.robust_omega_pct);
+          EXPECT_EQ(f.data[6], m.robust_zeta_pct);
+          const Decoded<Move> d = decode<Move>(f);
+          if (pct <= kMaxRobustPct) {
+            ASSERT_TRUE(d.ok()) << hex(f);
+            EXPECT_EQ(d.msg.target_um, m.target_um);
+            EXPECT_EQ(d.msg.profile, m.profile);
+            EXPECT_EQ(d.msg.robust_omega_pct, m.robust_omega_pct) << hex(f);
+            EXPECT_EQ(d.msg.robust_zeta_pct, m.robust_zeta_pct) << hex(f);
+            ++round_trips;
+          } else {
+            EXPECT_EQ(d.reason, Reason::out_of_range) << hex(f);
+            EXPECT_EQ(d.bad, 2 + field) << hex(f) << ": the field's index";
+            EXPECT_EQ(unpack(message_of(Cmd::move), f).bad, 2 + field);
+            ++refused;
+          }
+        }
+      }
+    }
+  }
+  // Protocol version 1's Move (5 bytes): refused for its length, whatever it says.
+  CanFrame v1 = encode(1, Move{5000, 0});
+  v1.len = 5;
+  EXPECT_EQ(decode<Move>(v1).reason, Reason::wrong_length);
+  std::printf("figure can_codec_move_robust_round_trips %d frames (limit 1224)\n", round_trips);
+  std::printf("figure can_codec_move_robust_refusals %d frames (limit 4920)\n", refused);
+  EXPECT_EQ(round_trips, 6 * 51 * 2 * 2);
+  EXPECT_EQ(refused, 6 * 205 * 2 * 2);
 }
 
 // ---- (c) the committed DBC ----
@@ -458,8 +504,8 @@ TEST(CanDbc, ReaderFindsEveryMessageAndSignalOfTheTable) {
   ASSERT_NE(hb, nullptr);
   EXPECT_EQ(hb->attributes.at("GenMsgCycleTime"), std::to_string(kDefaultHeartbeatMs));
   std::printf("figure can_dbc_messages_checked %zu messages (limit 13)\n", db.messages.size());
-  std::printf("figure can_dbc_signals_checked %d signals (limit 24)\n", signals);
-  EXPECT_EQ(signals, 24);
+  std::printf("figure can_dbc_signals_checked %d signals (limit 26)\n", signals);
+  EXPECT_EQ(signals, 26);
 }
 
 // Random valid frames of every message, built bit by bit from the DBC's definition of its
@@ -528,11 +574,15 @@ TEST(CanDbc, ReaderReadsCandumpLines) {
   EXPECT_EQ(f->len, 0u);
   EXPECT_FALSE(dbc::parse_candump_line("no frame here").has_value());
   EXPECT_FALSE(dbc::parse_candump_line("can0 024#881").has_value());
-  const auto values = dbc::decode(committed_database(), *dbc::parse_candump_line("can0 024#8813000000"));
+  const auto values = dbc::decode(committed_database(), *dbc::parse_candump_line("can0 024#88130000050A00"));
   ASSERT_TRUE(values.has_value());
   EXPECT_EQ(values->at("target_um"), 5000);
-  EXPECT_EQ(values->at("profile"), 0);
-  EXPECT_FALSE(dbc::decode(committed_database(), *dbc::parse_candump_line("can0 024#88130000")).has_value());
+  EXPECT_EQ(values->at("profile"), 5);
+  EXPECT_EQ(values->at("robust_omega_pct"), 10);
+  EXPECT_EQ(values->at("robust_zeta_pct"), 0);
+  // Protocol version 1's 5-byte Move is not a Move of this one.
+  EXPECT_FALSE(
+      dbc::decode(committed_database(), *dbc::parse_candump_line("can0 024#8813000000")).has_value());
   EXPECT_THROW(dbc::parse("BO_ 1 M: 8 X\n SG_ s : 0|8@1* (1,0) [0|1] \"\" Y\n"), dbc::ParseError);
 }
 
@@ -651,8 +701,8 @@ TEST(CanDoc, ParameterAndValueTablesMatchTheTable) {
     }
   }
   std::printf("figure can_doc_parameters_checked %zu parameters (limit 9)\n", kParams.size());
-  std::printf("figure can_doc_value_names_checked %d names (limit 25)\n", named);
-  EXPECT_EQ(named, 25);
+  std::printf("figure can_doc_value_names_checked %d names (limit 26)\n", named);
+  EXPECT_EQ(named, 26);
 }
 
 // Every `cansend can0 ID#DATA` line is a frame of a host command, a valid one unless it says

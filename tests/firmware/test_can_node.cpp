@@ -7,6 +7,7 @@
 #include <cmath>
 #include <deque>
 #include <memory>
+#include <type_traits>
 #include <vector>
 
 #include "ldm/app.hpp"
@@ -52,7 +53,57 @@ NodeParams params_for(std::uint8_t node) {
   return p;
 }
 
-struct Rig {
+// A robust planner for the tests: it records every ask and cancel, and answers the latest ask
+// after `delay` more collect() calls (0: at once, from ask()) with `answer_as`: planned (the
+// firmware's own optimal move from the ask's start to its target, on the ask's model and limit:
+// so the node's ask must be right for the coil to arrive), or refused with `reason`, `detail`.
+struct FakePlanner {
+  static constexpr bool kSupported = true;
+  RobustState answer_as = RobustState::planned;
+  Reason reason = Reason::infeasible;
+  std::uint16_t detail = 0;
+  int delay = 0;
+  std::vector<RobustAsk> asks;
+  int cancels = 0;
+  int collects = 0;
+  int left = -1;  // collect()s before the answer; -1: none pending
+
+  RobustState ask(const RobustAsk& a, RobustAnswer& out) {
+    asks.push_back(a);
+    left = delay;
+    return answer(out);
+  }
+  RobustState collect(RobustAnswer& out) {
+    ++collects;
+    EXPECT_GE(left, 0) << "collect() with no ask pending";
+    if (left > 0) --left;
+    return answer(out);
+  }
+  void cancel() {
+    ++cancels;
+    left = -1;
+  }
+
+ private:
+  RobustState answer(RobustAnswer& out) {
+    if (left != 0) return RobustState::pending;
+    left = -1;
+    if (answer_as == RobustState::refused) {
+      out.reason = reason;
+      out.detail = detail;
+      return RobustState::refused;
+    }
+    const RobustAsk& a = asks.back();
+    const Model m = make_model(a.model).value();
+    const auto plan = plan_optimal(m, State{a.start.nm(), 0}, a.target, a.limit);
+    EXPECT_TRUE(plan.ok());
+    if (plan.ok()) out.profile = plan.value().profile;
+    return RobustState::planned;
+  }
+};
+
+template <class Planner = NullRobustPlanner>
+struct RigOf {
   NodeParams params = params_for(kNode);
   Model model = make_model(ModelSpec{50'000'000, 300'000, 66'666'667, 100}).value();
   hal::FakeClock clock;
@@ -61,11 +112,11 @@ struct Rig {
   Dog dog;
   TestApp app{bridge, dog, lock, model, AppConfig{Duty::from_centi_pct(6000), Ticks{4}, Ticks{0}}};
   Store store;
-  Node<TestApp, Store> node{app, params, store};
+  Node<TestApp, Store, Planner> node{app, params, store};
   Port port;
   std::unique_ptr<host::Plant> plant = host::make_ideal_plant(host::plant_from_dynamics(50.0, 0.3, kGain));
 
-  Rig() {
+  RigOf() {
     plant->reset({});
     app.start();
   }
@@ -114,7 +165,10 @@ struct Rig {
     return errors.empty() ? Error{} : errors.front();
   }
   double x_mm() const { return plant->state().x_m * 1e3; }
+  Planner& planner() { return node.robust_planner(); }
 };
+using Rig = RigOf<>;
+using RobustRig = RigOf<FakePlanner>;
 
 TEST(CanNode, MoveGoesToTheTargetAndTheHeartbeatSaysDone) {
   Rig r;
@@ -412,6 +466,279 @@ TEST(CanNode, AStageAtTheReportedLimitIsTaken) {
   r.tick(5000);
   EXPECT_TRUE(r.take<Error>().empty());
   EXPECT_NEAR(r.x_mm(), kGain * 0.6 * 1e3, 0.01);
+}
+
+}  // namespace
+
+namespace {
+
+// ---- the robust profile (Move profile 5) and its planner hook ----
+
+// The boards' node (the null planner): profile 5 is unsupported (detail 5), whatever the node is
+// doing, and nothing moves.
+TEST(CanNodeRobust, WithoutAPlannerTheRobustProfileIsUnsupported) {
+  Rig r;
+  r.tick(2);
+  r.send(Move{5000, 5, 10, 0});
+  r.tick(20);
+  Error e = r.only_error();
+  EXPECT_EQ(e.command, static_cast<std::uint8_t>(Cmd::move));
+  EXPECT_EQ(e.reason, Reason::unsupported);
+  EXPECT_EQ(e.detail, 5);
+  r.send(Move{3000, 0});
+  r.tick(3000);
+  r.send(Move{5000, 5, 0, 0});
+  r.tick(3000);
+  e = r.only_error();
+  EXPECT_EQ(e.reason, Reason::unsupported);
+  EXPECT_NEAR(r.x_mm(), 3.0, 0.002) << "the refused robust Move moved the coil";
+  static_assert(std::is_empty_v<NullRobustPlanner>, "the null planner takes no room in the node");
+}
+
+// From the safe state at 0, then from the rest of a finished move: the node asks with the App's
+// calibration, limit, rest and the target and set of the frame, and plays the answer as an
+// uploaded profile (the heartbeat says moving, then idle and done; the Status names the target).
+TEST(CanNodeRobust, TheAnswerIsPlayedFromRestLikeAnUploadedProfile) {
+  RobustRig r;
+  r.tick(2);
+  r.send(Move{5000, 5, 10, 5});
+  r.tick(3000);
+  EXPECT_TRUE(r.take<Error>().empty());
+  ASSERT_EQ(r.planner().asks.size(), 1u);
+  const RobustAsk& a = r.planner().asks[0];
+  EXPECT_EQ(a.model.omega_urad_s, 50'000'000u);
+  EXPECT_EQ(a.model.zeta_ppm, 300'000u);
+  EXPECT_EQ(a.model.gain_nm_per_duty, 66'666'667);
+  EXPECT_EQ(a.model.tick_us, 100u);
+  EXPECT_EQ(a.limit, r.app.limit());
+  EXPECT_EQ(a.start.nm(), 0);
+  EXPECT_EQ(a.target.nm(), 5'000'000);
+  EXPECT_EQ(a.omega_pct, 10);
+  EXPECT_EQ(a.zeta_pct, 5);
+  const double first_error_um = std::fabs(r.x_mm() - 5.0) * 1e3;
+  auto hb = r.take<Heartbeat>();
+  ASSERT_FALSE(hb.empty());
+  EXPECT_EQ(hb.back().state, NodeState::idle);
+  EXPECT_TRUE(hb.back().move_done);
+  // From the rest at 5 mm to -2 mm.
+  r.send(Move{-2000, 5, 50, 50});
+  r.tick(3000);
+  EXPECT_TRUE(r.take<Error>().empty());
+  ASSERT_EQ(r.planner().asks.size(), 2u);
+  // (The rest of the first one's Q16 hold: within gain / 2^17 of its target.)
+  EXPECT_NEAR(r.planner().asks[1].start.nm(), 5'000'000, 509);
+  EXPECT_EQ(r.planner().asks[1].target.nm(), -2'000'000);
+  const double second_error_um = std::fabs(r.x_mm() + 2.0) * 1e3;
+  r.raw(frame_id(kNode, Cmd::status), {}, true);
+  r.tick(1);
+  const auto st = r.take<can::Status>();
+  ASSERT_EQ(st.size(), 1u);
+  EXPECT_EQ(st[0].target_um, -2000);
+  EXPECT_NEAR(st[0].position_um, -2000, 2);
+  std::printf("figure can_node_robust_end_error_from_safe %.2f um (limit 2)\n", first_error_um);
+  std::printf("figure can_node_robust_end_error_from_hold %.2f um (limit 2)\n", second_error_um);
+  EXPECT_LE(first_error_um, 2.0);
+  EXPECT_LE(second_error_um, 2.0);
+  EXPECT_EQ(r.app.status().plans, 2u);
+}
+
+// While the planner works (here 5000 polls, 0.5 s), the motor holds where it is, the heartbeat
+// says idle with move_done 0 (the latest accepted move is not done) and the Status's target is
+// the robust one; the answer then plays.
+TEST(CanNodeRobust, WhileThePlanIsComputedTheNodeHoldsAndIsNotDone) {
+  RobustRig r;
+  r.send(Move{2000, 0});
+  r.tick(3000);
+  ASSERT_NEAR(r.x_mm(), 2.0, 0.002);
+  r.take<Heartbeat>();
+  r.planner().delay = 5000;
+  r.send(Move{6000, 5, 20, 0});
+  r.tick(1);
+  r.raw(frame_id(kNode, Cmd::status), {}, true);
+  r.raw(frame_id(kNode, Cmd::heartbeat), {}, true);
+  r.tick(4900);
+  int done_while_pending = 0, heartbeats = 0;
+  for (const Heartbeat& hb : r.take<Heartbeat>()) {
+    ++heartbeats;
+    EXPECT_EQ(hb.state, NodeState::idle);
+    if (hb.move_done) ++done_while_pending;
+  }
+  const auto st = r.take<can::Status>();
+  ASSERT_EQ(st.size(), 1u);
+  EXPECT_EQ(st[0].target_um, 6000);
+  EXPECT_NEAR(st[0].position_um, 2000, 2);
+  EXPECT_NEAR(r.x_mm(), 2.0, 0.002) << "the coil moved before the plan came";
+  EXPECT_TRUE(r.node.robust_pending());
+  r.tick(3000);
+  EXPECT_FALSE(r.node.robust_pending());
+  EXPECT_TRUE(r.take<Error>().empty());
+  EXPECT_NEAR(r.x_mm(), 6.0, 0.002);
+  const auto hb = r.take<Heartbeat>();
+  ASSERT_FALSE(hb.empty());
+  EXPECT_TRUE(hb.back().move_done);
+  std::printf("figure can_node_robust_done_heartbeats_while_planning %d frames (limit 0)\n",
+              done_while_pending);
+  EXPECT_GE(heartbeats, 4);
+  EXPECT_EQ(done_while_pending, 0);
+  EXPECT_GE(r.planner().collects, 5000);
+}
+
+// The uncertainty fields: above 50 % out_of_range naming the field (the codec: signal 2 or 3);
+// not 0 with profiles 0..4 likewise (the node). The planner is never asked, nothing moves.
+TEST(CanNodeRobust, UncertaintyOutsideItsRangeOrWithAnotherProfileIsOutOfRange) {
+  RobustRig r;
+  r.tick(2);
+  struct Case {
+    Move move;
+    std::uint16_t detail;
+  };
+  const Case cases[] = {{{5000, 5, 51, 0}, 2}, {{5000, 5, 0, 51}, 3}, {{5000, 5, 255, 255}, 2},
+                        {{5000, 0, 10, 0}, 2}, {{5000, 1, 0, 10}, 3}, {{5000, 4, 1, 1}, 2},
+                        {{5000, 0, 0, 50}, 3}, {{5000, 5, 60, 10}, 2}};
+  int refused = 0;
+  for (const Case& c : cases) {
+    r.send(c.move);
+    r.tick(20);
+    const Error e = r.only_error();
+    EXPECT_EQ(e.command, static_cast<std::uint8_t>(Cmd::move));
+    EXPECT_EQ(e.reason, Reason::out_of_range) << int{c.move.profile} << " " << int{c.move.robust_omega_pct};
+    EXPECT_EQ(e.detail, c.detail) << int{c.move.profile} << " " << int{c.move.robust_omega_pct};
+    if (e.reason == Reason::out_of_range && e.detail == c.detail) ++refused;
+  }
+  r.tick(2000);
+  std::printf("figure can_node_robust_bad_uncertainty_refused %d frames (limit 8)\n", refused);
+  EXPECT_EQ(refused, 8);
+  EXPECT_TRUE(r.planner().asks.empty());
+  EXPECT_EQ(r.x_mm(), 0.0);
+  EXPECT_EQ(r.bridge.applied_duty(), 0.0);
+}
+
+// Not at rest (moving; a move handed to the App in the same poll): busy, detail 1. In the fault
+// state: faulted. A target the limit cannot hold: not_holdable. The planner is never asked.
+TEST(CanNodeRobust, NotAtRestIsBusyFaultedIsFaultedAndNothingIsAsked) {
+  RobustRig r;
+  r.send(Move{8000, 0});
+  r.tick(40);  // under way
+  r.send(Move{1000, 5, 10, 0});
+  r.tick(1);
+  Error e = r.only_error();
+  EXPECT_EQ(e.reason, Reason::busy);
+  EXPECT_EQ(e.detail, kBusyNotAtRest);
+  r.tick(3000);
+  ASSERT_NEAR(r.x_mm(), 8.0, 0.002) << "the busy robust Move changed the move under way";
+  // A move and a robust Move in one poll: the robust one would plan from the rest the App's
+  // status still shows.
+  r.send(Move{4000, 0});
+  r.send(Move{1000, 5, 10, 0});
+  r.tick(1);
+  e = r.only_error();
+  EXPECT_EQ(e.reason, Reason::busy);
+  EXPECT_EQ(e.detail, kBusyNotAtRest);
+  r.tick(3000);
+  EXPECT_NEAR(r.x_mm(), 4.0, 0.002);
+  r.send(Move{60'000, 5, 10, 0});
+  r.tick(1);
+  e = r.only_error();
+  EXPECT_EQ(e.reason, Reason::not_holdable);
+  EXPECT_EQ(e.detail, 1);
+  r.send(Estop{});
+  r.tick(2);
+  r.send(Move{1000, 5, 10, 0});
+  r.tick(1);
+  e = r.only_error();
+  EXPECT_EQ(e.reason, Reason::faulted);
+  // Cleared, the bridge off, the coil still coasting back toward 0: not at rest.
+  r.send(ClearFault{});
+  r.tick(5);
+  r.send(Move{1000, 5, 10, 0});
+  r.tick(1);
+  e = r.only_error();
+  EXPECT_EQ(e.reason, Reason::busy);
+  EXPECT_EQ(e.detail, kBusyNotAtRest);
+  std::printf("figure can_node_robust_asks_when_refused %zu asks (limit 0)\n", r.planner().asks.size());
+  EXPECT_TRUE(r.planner().asks.empty());
+  // Once it has come to rest at 0 (the estimate within 1 um), it is taken.
+  r.tick(20'000);
+  r.take<Error>();
+  r.send(Move{1000, 5, 10, 0});
+  r.tick(3000);
+  EXPECT_TRUE(r.take<Error>().empty());
+  ASSERT_EQ(r.planner().asks.size(), 1u);
+  EXPECT_EQ(r.planner().asks[0].start.nm(), 0);
+  EXPECT_NEAR(r.x_mm(), 1.0, 0.002);
+}
+
+// The planner's refusal is the Error (its reason and detail), and nothing moves; a refusal for
+// a solver failure likewise (plan_failed 256, the host planner's).
+TEST(CanNodeRobust, APlannerRefusalIsTheErrorAndNothingMoves) {
+  RobustRig r;
+  r.tick(2);
+  r.planner().answer_as = RobustState::refused;
+  r.planner().delay = 30;
+  r.send(Move{5000, 5, 50, 50});
+  r.tick(100);
+  Error e = r.only_error();
+  EXPECT_EQ(e.command, static_cast<std::uint8_t>(Cmd::move));
+  EXPECT_EQ(e.reason, Reason::infeasible);
+  EXPECT_EQ(e.detail, 0);
+  r.planner().reason = Reason::plan_failed;
+  r.planner().detail = kRobustPlannerFailed;
+  r.send(Move{5000, 5, 10, 0});
+  r.tick(100);
+  e = r.only_error();
+  EXPECT_EQ(e.reason, Reason::plan_failed);
+  EXPECT_EQ(e.detail, 256);
+  r.tick(2000);
+  EXPECT_EQ(r.x_mm(), 0.0);
+  EXPECT_EQ(r.bridge.applied_duty(), 0.0);
+  EXPECT_EQ(r.app.status().plans, 0u);
+}
+
+// A command that moves (a Move, Stop, complete Stages, Estop, ClearFault) while the plan is
+// computed replaces it: the planner is told (cancel), its answer never plays; a second robust
+// Move replaces the first (the answer is the latest's).
+TEST(CanNodeRobust, ALaterCommandReplacesAPlanStillBeingComputed) {
+  RobustRig r;
+  r.tick(2);
+  r.planner().delay = 200;
+  r.send(Move{5000, 5, 10, 0});
+  r.tick(50);
+  r.send(Move{1000, 0});
+  r.tick(3000);
+  EXPECT_TRUE(r.take<Error>().empty());
+  EXPECT_EQ(r.planner().cancels, 1);
+  EXPECT_NEAR(r.x_mm(), 1.0, 0.002) << "the replaced robust plan played";
+  // Robust, then robust again: the second's target.
+  r.send(Move{4000, 5, 10, 0});
+  r.tick(50);
+  r.send(Move{-3000, 5, 10, 0});
+  r.tick(3500);
+  EXPECT_TRUE(r.take<Error>().empty());
+  ASSERT_EQ(r.planner().asks.size(), 3u);
+  EXPECT_EQ(r.planner().asks[2].start.nm(), 1'000'000);
+  EXPECT_NEAR(r.x_mm(), -3.0, 0.002);
+  // Robust, then Stages, Stop, Estop: each one cancels it.
+  r.send(Move{2000, 5, 10, 0});
+  r.tick(20);
+  r.send(Stages{0, 1, -750, 0});
+  r.tick(10'000);  // (a single hold stage rings: 1 s to rest)
+  EXPECT_EQ(r.planner().cancels, 2);
+  EXPECT_NEAR(r.x_mm(), -kGain * 0.075 * 1e3, 0.002);
+  r.send(Move{2000, 5, 10, 0});
+  r.tick(20);
+  r.send(Stop{});
+  r.tick(3000);
+  EXPECT_EQ(r.planner().cancels, 3);
+  EXPECT_NEAR(r.x_mm(), -kGain * 0.075 * 1e3, 0.002);
+  r.send(Move{2000, 5, 10, 0});
+  r.tick(20);
+  r.send(Estop{});
+  r.tick(3000);
+  EXPECT_EQ(r.planner().cancels, 4);
+  EXPECT_TRUE(r.take<Error>().empty());
+  EXPECT_EQ(r.bridge.applied_duty(), 0.0);
+  EXPECT_EQ(r.app.status().state, AppState::fault);
+  std::printf("figure can_node_robust_cancels %d asks (limit 4)\n", r.planner().cancels);
 }
 
 }  // namespace

@@ -14,11 +14,19 @@
 //   op & 3 == 3  port: op >> 2 bit 0 the port full, bits 1..2 the bus state, bit 3 the store fails
 // Ticks are capped per input (kMaxTicks) so one execution stays short.
 //
+// The node has a robust planner (Move profile 5) as ldm-node's, with the LP replaced by the
+// firmware's own optimal move (FuzzPlanner: the answer after 0..3 polls, a refusal or a plan,
+// chosen by the Move's uncertainty fields); the boards' null planner only answers unsupported.
+//
 // Invariants (__builtin_trap on violation):
 //   - the bridge never drives beyond the duty limit, and is off in the fault state and right
 //     after an Estop frame for this node or the broadcast is received;
 //   - every frame the node sends is a node message (Heartbeat, Error, ParamValue, Status) with
 //     this node's id, a data frame of its exact length, that the node's own codec decodes;
+//   - while a robust Move is planned, no heartbeat composed then says move_done (one that waited
+//     for a full port says what it said when it was due); the planner is only asked
+//     what the node may ask (the App's calibration and limit, uncertainty within 0..50 %) and
+//     collected from while an ask is pending;
 //   - unpack of every message agrees with the table: wrong_length exactly when the length
 //     differs, out_of_range naming the first signal outside its range, and a valid frame's
 //     values packed again give back the frame's signal bits.
@@ -119,6 +127,47 @@ void check_unpack(const CanFrame& f) {
               ParamValue, SaveParams, can::Status>(m.cmd, f, u);
 }
 
+// The answer after omega_pct % 4 polls (0: at once); zeta_pct odd: infeasible; omega_pct 50:
+// unsupported (as the boards answer); else the optimal move from the ask's start to its target,
+// or plan_failed (256) when the firmware's planner has none.
+struct FuzzPlanner {
+  static constexpr bool kSupported = true;
+  RobustAsk asked{};
+  int left = -1;  // polls before the answer; -1: nothing pending
+
+  RobustState ask(const RobustAsk& a, RobustAnswer& out) {
+    FUZZ_CHECK(a.model.omega_urad_s == model().spec().omega_urad_s &&
+               a.model.gain_nm_per_duty == model().spec().gain_nm_per_duty &&
+               a.model.tick_us == model().spec().tick_us);
+    FUZZ_CHECK(a.omega_pct <= kMaxRobustPct && a.zeta_pct <= kMaxRobustPct);
+    asked = a;
+    left = a.omega_pct % 4;
+    return collect(out);
+  }
+  RobustState collect(RobustAnswer& out) {
+    FUZZ_CHECK(left >= 0);
+    if (left > 0) {
+      --left;
+      return RobustState::pending;
+    }
+    left = -1;
+    if (asked.zeta_pct % 2 == 1 || asked.omega_pct == kMaxRobustPct) {
+      out.reason = asked.omega_pct == kMaxRobustPct ? Reason::unsupported : Reason::infeasible;
+      out.detail = asked.omega_pct == kMaxRobustPct ? kRobustProfile : 0;
+      return RobustState::refused;
+    }
+    const auto plan = plan_optimal(model(), State{asked.start.nm(), 0}, asked.target, asked.limit);
+    if (!plan.ok()) {
+      out.reason = Reason::plan_failed;
+      out.detail = kRobustPlannerFailed;
+      return RobustState::refused;
+    }
+    out.profile = plan.value().profile;
+    return RobustState::planned;
+  }
+  void cancel() { left = -1; }
+};
+
 struct Rig {
   hal::FakeClock clock;
   hal::FakeBridge bridge{clock, 65536};
@@ -127,9 +176,10 @@ struct Rig {
   FuzzApp app{bridge, dog, lock, model(), AppConfig{Duty::from_centi_pct(6000), Ticks{4}, Ticks{0}}};
   Store store;
   NodeParams p = params();
-  Node<FuzzApp, Store> node{app, p, store};
+  Node<FuzzApp, Store, FuzzPlanner> node{app, p, store};
   Port port;
   int ticks = 0;
+  bool full_since_planning = false;
 
   Rig() { app.start(); }
 
@@ -142,8 +192,8 @@ struct Rig {
     if (bridge.enabled()) FUZZ_CHECK(bridge.compare() <= limit_counts);
     if (app.scheduler().state() == SchedulerState::fault) FUZZ_CHECK(!bridge.enabled());
   }
-  // Every frame sent since the last check.
-  void check_sent() {
+  // Every frame sent since the last check; `planning`: a robust Move was planned all the while.
+  void check_sent(bool planning) {
     for (const CanFrame& f : port.sent) {
       FUZZ_CHECK(f.id <= CanFrame::kMaxId);
       FUZZ_CHECK(node_of(f.id) == kNode);
@@ -159,21 +209,34 @@ struct Rig {
         FUZZ_CHECK(e.msg.reason != Reason::none);
         FUZZ_CHECK(e.msg.command <= 0x1F);
       }
+      if (m->cmd == Cmd::heartbeat && planning) FUZZ_CHECK(!decode<Heartbeat>(f).msg.move_done);
     }
     port.sent.clear();
   }
+  // Whether every frame the next node poll sends was composed while a robust Move was planned:
+  // it was planned before the poll (and stays so, checked after), and the port has not been full
+  // since the planning began (a heartbeat due earlier may wait for a full port, and leave later
+  // with what it said then).
+  bool planning_before_poll() {
+    const bool planning = node.robust_pending();
+    if (!planning) full_since_planning = false;
+    full_since_planning = full_since_planning || port.full;
+    return planning && !full_since_planning;
+  }
   void poll() {
+    const bool planning = planning_before_poll();
     node.poll(port);
-    check_sent();
+    check_sent(planning && node.robust_pending());
     check_bridge();
   }
   void tick(bool poll_node = true) {
     app.on_tick();
     app.poll();
+    const bool planning = poll_node && planning_before_poll();
     if (poll_node) node.poll(port);
     clock.advance();
     ++ticks;
-    check_sent();
+    check_sent(planning && node.robust_pending());
     check_bridge();
   }
   void receive(const CanFrame& f) {

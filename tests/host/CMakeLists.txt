@@ -34,5 +34,16 @@ add_test(NAME ldmd_host COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test_ldmd_host.sh $<
                                 $<TARGET_FILE:ldmctl> $<TARGET_FILE:ldm-node>)
 set_tests_properties(ldmd_host PROPERTIES TIMEOUT 120)
 
+# The robust profile end to end without a kernel: ldmctl --socket against ldm-node --socket.
+add_test(NAME robust_socket COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test_robust_socket.sh $<TARGET_FILE:ldmctl>
+                                    $<TARGET_FILE:ldm-node>)
+set_tests_properties(robust_socket PROPERTIES TIMEOUT 300)
+
 # ldmd's tick thread and main thread on its board at once (also under ThreadSanitizer: tests/).
 ldm_add_test(test_daemon_concurrency SOURCES test_daemon_concurrency.cpp LIBS ldmd_board ldm_hal_fake ldm_sim)
+
+# The robust profile's host planner (ldm/node/robust_planner.hpp): its conversions, the worker's
+# hand-over, and the node on real threads while a plan is computed (also under ThreadSanitizer:
+# tests/).
+ldm_add_test(test_robust_planner SOURCES test_robust_planner.cpp
+  LIBS ldm_node_robust ldm_node_params ldm_hal_fake ldm_plant ldm_sim ldm_runtime)

@@ -120,6 +120,11 @@ class FakeNode {
     std::lock_guard<std::mutex> lock{mutex_};
     return commands_from_host_[static_cast<std::uint8_t>(c)];
   }
+  // The last Move frame from the host.
+  can::CanFrame last_move() {
+    std::lock_guard<std::mutex> lock{mutex_};
+    return last_move_;
+  }
   // Remote frames (ldmctl asks for a heartbeat after a command, status for the Status).
   std::size_t remote_from_host() {
     std::lock_guard<std::mutex> lock{mutex_};
@@ -191,6 +196,8 @@ class FakeNode {
           if (r.deliver) {
             ++(r.frame.remote ? remote_from_host_ : frames_from_host_);
             if (!r.frame.remote) ++commands_from_host_[can::command_of(r.frame.id)];
+            if (!r.frame.remote && can::command_of(r.frame.id) == static_cast<std::uint8_t>(can::Cmd::move))
+              last_move_ = r.frame;
             if (options_.node)
               on_the_way_.push_back({Clock::now() + std::chrono::milliseconds(options_.delay_ms), r.frame});
           }
@@ -233,6 +240,7 @@ class FakeNode {
   slcan::Device device_;
   std::size_t frames_from_host_ = 0, remote_from_host_ = 0, bytes_from_host_ = 0;
   std::array<std::size_t, 32> commands_from_host_{};
+  can::CanFrame last_move_{};
   std::deque<std::pair<Clock::time_point, hal::CanFrame>> on_the_way_;  // to the node, in order
 };
 
@@ -399,6 +407,33 @@ TEST(Ldmctl, EstopThenMoveIsRefusedAsFaultedUntilClear) {
   EXPECT_LT(std::fabs(fake.x_mm() - 1.0), 0.005);
 }
 
+// The robust profile to a node without its planner (a board's, as this fake node is): the Move
+// carries the set (10 % and 0 % by default), the node refuses it (unsupported), exit 1.
+TEST(Ldmctl, TheRobustProfileToABoardIsRefusedAsUnsupported) {
+  FakeNode fake;
+  CliResult r = ctl(fake, {"move", "2", "--profile", "robust"});
+  EXPECT_EQ(r.status, 1) << show(r);
+  expect_one_message(r, "node 1 refused Move: unsupported (valid, but not on this node: profile robust)");
+  const can::Decoded<can::Move> first = can::decode<can::Move>(fake.last_move());
+  ASSERT_TRUE(first.ok());
+  EXPECT_EQ(first.msg.robust_omega_pct, 10) << "the default omega uncertainty";
+  EXPECT_EQ(first.msg.robust_zeta_pct, 0) << "the default zeta uncertainty";
+  r = ctl(fake, {"--json", "move", "2", "--profile", "robust", "--robust-omega-pct", "25",
+                 "--robust-zeta-pct", "50", "--wait"});
+  EXPECT_EQ(r.status, 1) << show(r);
+  const auto j = nlohmann::json::parse(r.out);
+  EXPECT_EQ(j["reason"], "unsupported");
+  EXPECT_EQ(j["detail"], 5);
+  EXPECT_EQ(fake.from_host(can::Cmd::move), 2u);
+  const can::Decoded<can::Move> m = can::decode<can::Move>(fake.last_move());
+  ASSERT_TRUE(m.ok());
+  EXPECT_EQ(m.msg.target_um, 2000);
+  EXPECT_EQ(m.msg.profile, can::kRobustProfile);
+  EXPECT_EQ(m.msg.robust_omega_pct, 25);
+  EXPECT_EQ(m.msg.robust_zeta_pct, 50);
+  EXPECT_EQ(fake.x_mm(), 0.0);
+}
+
 TEST(Ldmctl, ASlowHeartbeatStillConfirmsAndWaits) {
   FakeNode fake;
   ASSERT_EQ(ctl(fake, {"set", "heartbeat_ms", "10000"}).status, 0);
@@ -460,6 +495,17 @@ TEST(Ldmctl, BadInputExitsTwoBeforeSendingAnything) {
       {{"move", "5", "--profile", "triple", "--t1-ms", "5"}, "give --t1-ms and --t2-ms"},
       {{"move", "5", "--t1-ms", "5"}, "--t1-ms: only --profile dual"},
       {{"move", "5", "--profile", "dual", "--t1-ms", "3000"}, "outside PaperTimes.t1_us's range"},
+      {{"move", "5", "--profile", "robust", "--robust-omega-pct", "60"},
+       "--robust-omega-pct 60 % is outside Move.robust_omega_pct's range 0 % .. 50 %"},
+      {{"move", "5", "--profile", "robust", "--robust-zeta-pct", "51"},
+       "--robust-zeta-pct 51 % is outside Move.robust_zeta_pct's range 0 % .. 50 %"},
+      {{"move", "5", "--profile", "robust", "--robust-omega-pct", "-1"},
+       "outside Move.robust_omega_pct's range"},
+      {{"move", "5", "--profile", "robust", "--robust-zeta-pct", "2.5"}, "not a whole number of percent"},
+      {{"move", "5", "--profile", "robust", "--robust-omega-pct", "ten"}, "'ten' is not a number (percent)"},
+      {{"move", "5", "--robust-omega-pct", "10"}, "--robust-omega-pct: only --profile robust uses it"},
+      {{"move", "5", "--profile", "dual", "--robust-zeta-pct", "1"},
+       "--robust-zeta-pct: only --profile robust"},
       {{"stages", "200:10", "5"}, "outside Stages.duty_pct_x100's range"},
       {{"stages", "60", "7.5"}, "needs a duration"},
       {{"stages", "60:0", "7"}, "duration must be > 0 ms"},

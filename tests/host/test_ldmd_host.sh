@@ -3,7 +3,7 @@
 # tests/gpio/): ldmctl --socket against ldm-node --socket (a move to 3 mm on the ideal plant),
 # ldmd with an in1_in2 bridge on two PWM channels of a directory tree shaped like
 # /sys/class/pwm (no kernel PWM simulator exists: the tree's files are plain files, which record
-# what ldmd writes), commanded through its socket; its errors: a malformed configuration (exit 2,
+# what ldmd writes), commanded through its socket (the robust profile among its moves); its errors: a malformed configuration (exit 2,
 # one line with the file and line), a GPIO chip that does not exist (exit 1, one line naming it:
 # this machine has no GPIO chip at all), a PWM channel whose export never appears, a second
 # daemon on the same socket.
@@ -125,11 +125,20 @@ in1=$(first_line "$pwm/pwmchip0/pwm0/duty_cycle")
 in2=$(first_line "$pwm/pwmchip0/pwm1/duty_cycle")
 [ "$in2" = 40000 ] || fail "holding at -2 mm: IN2 duty $in2 ns, expected 40000"
 [ "$in1" -ge 38600 ] && [ "$in1" -le 38900 ] || fail "holding at -2 mm: IN1 duty $in1 ns, expected 40000 - 3 % = 38800"
+# The robust profile (Move profile 5), planned by ldmd on its host from the rest at -2 mm.
+"$ldmctl" --socket "$work/ldmd.sock" --timeout-s 60 move 1 --profile robust --wait >"$work/m3.out" 2>"$work/m3.err" ||
+  fail "move 1 --profile robust through ldmd failed"
+in1=$(first_line "$pwm/pwmchip0/pwm0/duty_cycle")
+in2=$(first_line "$pwm/pwmchip0/pwm1/duty_cycle")
+echo "figure ldmd_robust_hold_in2 $in2 ns (limit 39300..39500)"
+[ "$in1" = 40000 ] || fail "holding at 1 mm after the robust move: IN1 duty $in1 ns, expected 40000"
+[ "$in2" -ge 39300 ] && [ "$in2" -le 39500 ] || fail "holding at 1 mm: IN2 duty $in2 ns, expected 40000 - 1.5 % = 39400"
+grep -q '^ldmd: robust plan to 1.000 mm .*stages' "$work/ldmd.err" || fail "ldmd logged no robust plan to 1 mm"
 "$ldmctl" --socket "$work/ldmd.sock" set heartbeat_ms 50 >"$work/set.out" 2>"$work/set.err" || fail "set heartbeat_ms failed"
 "$ldmctl" --socket "$work/ldmd.sock" save >"$work/save.out" 2>"$work/save.err" || fail "save failed"
 grep -q '^heartbeat_ms = 50' "$work/params.toml" || fail "SaveParams did not write heartbeat_ms = 50 to $work/params.toml"
 [ ! -e "$work/params.toml.tmp" ] || fail "SaveParams left params.toml.tmp"
-echo "ok 4: moves through ldmd's socket set IN1/IN2 (hold +3 mm: $in1/$in2 ns at -2 mm), SaveParams wrote the file"
+echo "ok 4: moves through ldmd's socket set IN1/IN2 (the last a robust one, holding 1 mm: $in1/$in2 ns), SaveParams wrote the file"
 
 # A second daemon on the same socket: refused, and the first one untouched.
 "$ldmd" --config "$work/ldmd.toml" >"$work/second.out" 2>"$work/second.err" && fail "a second ldmd started on the same socket"

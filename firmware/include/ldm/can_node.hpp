@@ -14,7 +14,9 @@
 
 #include <array>
 #include <atomic>
+#include <concepts>
 #include <cstdint>
+#include <type_traits>
 
 #include "ldm/app.hpp"
 #include "ldm/can_protocol.hpp"
@@ -88,6 +90,60 @@ struct NoParamStore {
   std::uint16_t save(const NodeParams&) { return kNotSupported; }
 };
 
+// The robust profile (Move profile 5): a staged profile that settles every plant of an
+// uncertainty set, from rest. Its planner is a compile-time hook: the boards' NullRobustPlanner
+// answers Error unsupported (the LP behind it is far beyond a microcontroller), ldm-node and ldmd
+// plan on the host (host/node's ThreadedRobustPlanner, on a worker thread). No heap, no virtual
+// call: the node holds its planner by value.
+//
+// What the node asks: the App's calibration and limit, the rest it starts from, the target and the
+// set (omega within +-omega_pct %, zeta within +-zeta_pct % of the calibration's).
+struct RobustAsk {
+  ModelSpec model{};
+  Duty limit{};
+  PositionNm start{};  // at rest here, held by start / gain
+  PositionNm target{};
+  std::uint8_t omega_pct = 0;  // 0..kMaxRobustPct
+  std::uint8_t zeta_pct = 0;
+};
+// The answer: the profile to play (at most Profile::kCapacity stages, the last holding the
+// target), or the refusal's Error reason and detail.
+struct RobustAnswer {
+  Profile profile{};
+  Reason reason = Reason::none;
+  std::uint16_t detail = 0;
+};
+enum class RobustState : std::uint8_t {
+  planned,  // `profile` is the answer
+  refused,  // `reason` and `detail` say why
+  pending,  // not yet: the node asks collect() again on its next poll
+};
+// Main loop only (the node calls every member from its poll()). ask() starts a plan and may answer
+// at once; it replaces an ask still pending, whose answer is then never given. collect() gives the
+// latest ask's answer once there is one (pending until then); cancel() forgets the ask pending, if
+// any. kSupported false: the node answers profile 5 with Error unsupported (detail 5) and never
+// calls the others.
+template <class P>
+concept RobustPlanner = requires(P& p, const RobustAsk& ask, RobustAnswer& out) {
+  { P::kSupported } -> std::convertible_to<bool>;
+  { p.ask(ask, out) } -> std::same_as<RobustState>;
+  { p.collect(out) } -> std::same_as<RobustState>;
+  { p.cancel() } -> std::same_as<void>;
+};
+// The boards': no robust planner.
+struct NullRobustPlanner {
+  static constexpr bool kSupported = false;
+  RobustState ask(const RobustAsk&, RobustAnswer& out) {
+    out.reason = Reason::unsupported;
+    out.detail = kRobustProfile;
+    return RobustState::refused;
+  }
+  RobustState collect(RobustAnswer& out) { return ask(RobustAsk{}, out); }
+  void cancel() {}
+};
+// The bridge-off rest (the safe state) counts as rest within this of 0.
+inline constexpr std::int32_t kRestToleranceNm = 1000;
+
 struct NodeCounters {
   std::uint32_t received = 0;     // frames for this node or the broadcast
   std::uint32_t ignored = 0;      // frames for other nodes
@@ -104,8 +160,9 @@ static_assert(static_cast<int>(FaultCode::estop) == static_cast<int>(Fault::exte
               static_cast<int>(FaultCode::watchdog) == static_cast<int>(Fault::comm_timeout) &&
               static_cast<int>(FaultCode::bus_off) == static_cast<int>(Fault::bus_fault));
 
-// RxSize: the receive ring (it holds RxSize - 1 frames between two polls).
-template <class AppT, ParamStore Store, std::size_t RxSize = 16>
+// Robust: the robust profile's planner (above). RxSize: the receive ring (it holds RxSize - 1
+// frames between two polls).
+template <class AppT, ParamStore Store, RobustPlanner Robust = NullRobustPlanner, std::size_t RxSize = 16>
 class Node {
  public:
   // `params` as loaded (or the board's defaults), valid() (the caller checks a loaded file); its
@@ -130,6 +187,14 @@ class Node {
   std::uint8_t node_id() const { return node_; }
   const NodeParams& params() const { return params_; }  // main loop
   const NodeCounters& counters() const { return counters_; }
+  Robust& robust_planner() { return robust_; }  // main loop
+  // Main loop: a robust Move is being planned (accepted, not yet handed to the App).
+  bool robust_pending() const {
+    if constexpr (Robust::kSupported)
+      return robust_state_.pending;
+    else
+      return false;
+  }
 
   // Receive context (one): a frame off the bus. For this node or the broadcast: queued for
   // poll(), and an Estop acts at once. Other nodes' frames are ignored.
@@ -153,15 +218,20 @@ class Node {
       handle(f);
       flush(port);  // answers go out as they come, so a burst needs no more room than the port's
     }
+    if constexpr (Robust::kSupported) collect_robust();
     Refusal r;
     while (app_.next_refusal(r)) report(r);
     const ldm::Status st = app_.status();
     const std::uint32_t now = st.tick;
+    if constexpr (Robust::kSupported) {
+      if (!motion_unseen(st)) robust_state_.motion_unseen = false;  // (not to wrap round to it)
+    }
     watch_bus(port.bus_state());
     if (params_.watchdog_ms > 0 && st.state != AppState::fault &&
         static_cast<std::int32_t>(now - last_valid_) >= static_cast<std::int32_t>(watchdog_ticks_)) {
       ++counters_.watchdog_trips;
       app_.trip(Fault::comm_timeout);
+      cancel_robust();
       submit_kind(CommandKind::estop, Cmd::estop);
       last_valid_ = now;
     }
@@ -184,19 +254,20 @@ class Node {
     counters_.rx_overruns = rx_overruns_.load(std::memory_order_relaxed);
   }
 
-  // The heartbeat of a status (also for a remote frame).
+  // The heartbeat of a status (also for a remote frame). A robust Move being planned, or handed
+  // to the App and not yet taken by its tick, is the latest accepted move: not done.
   CanFrame heartbeat(const ldm::Status& st) {
     Heartbeat hb;
     hb.state = node_state(st.state);
     hb.fault = static_cast<FaultCode>(st.fault);
-    hb.move_done = st.move_done;
+    hb.move_done = st.move_done && !robust_unseen(st);
     hb.seq = seq_++;
     return encode(node_, hb);
   }
   CanFrame status_frame(const ldm::Status& st) const {
     Status s;
     s.position_um = um_of(st.estimate.nm());
-    s.target_um = um_of(st.target.nm());
+    s.target_um = um_of(robust_unseen(st) ? robust_state_target() : st.target.nm());
     s.duty_pct_x100 =
         static_cast<std::int16_t>(fx::div_round(std::int64_t{st.applied.q16()} * 10'000, Duty::kOne));
     return encode(node_, s);
@@ -252,10 +323,12 @@ class Node {
       case Cmd::estop:
         if (f.remote) return error(Cmd::estop, Reason::unsupported, 0);
         last_valid_ = app_.status().tick;  // any length: the payload is ignored
+        cancel_robust();
         return submit_kind(CommandKind::estop, Cmd::estop);
       case Cmd::clear_fault:
         return take<ClearFault>(f, broadcast, [&](const ClearFault&) {
           upload_.count = 0;
+          cancel_robust();
           submit_kind(CommandKind::clear_fault, Cmd::clear_fault);
         });
       case Cmd::stop: return take<Stop>(f, broadcast, [&](const Stop&) { stop(); });
@@ -300,7 +373,24 @@ class Node {
   }
   void submit(const Command& c) {
     const Reject r = app_.submit(c);
-    if (r != Reject::none) error(c.tag, reason_of(r, PlanError{}), 0);
+    if (r != Reject::none) return error(c.tag, reason_of(r, PlanError{}), 0);
+    if (c.kind == CommandKind::move) moved();
+  }
+  // A motion command (a move, a stop, a staged profile) went to the App: it replaces a robust
+  // Move still being planned, and until the App's tick has taken it the App's status still shows
+  // the rest before it (a robust Move then is not from rest).
+  void moved() {
+    if constexpr (Robust::kSupported) {
+      cancel_robust();
+      robust_state_.motion_tick = app_.status().tick;  // read after the submission
+      robust_state_.motion_unseen = true;
+    }
+  }
+  void cancel_robust() {
+    if constexpr (Robust::kSupported) {
+      if (robust_state_.pending) robust_.cancel();
+      robust_state_.pending = false;
+    }
   }
 
   // The nearest holdable position: |hold| < limit.
@@ -323,7 +413,10 @@ class Node {
   }
 
   void move(const Move& mv) {
-    if (mv.profile == 5) return error(Cmd::move, Reason::unsupported, mv.profile);  // robust: not yet
+    if (mv.profile == kRobustProfile) return robust(mv);
+    // The robust profile's fields are 0 for the other kinds (detail: the field's index).
+    if (mv.robust_omega_pct != 0) return error(Cmd::move, Reason::out_of_range, 2);
+    if (mv.robust_zeta_pct != 0) return error(Cmd::move, Reason::out_of_range, 3);
     Command c;
     c.kind = CommandKind::move;
     c.tag = static_cast<std::uint8_t>(Cmd::move);
@@ -369,8 +462,103 @@ class Node {
     ++upload_.next;
     if (!last) return;
     upload_.count = 0;
-    const Reject r = app_.submit_play(upload_.profile, static_cast<std::uint8_t>(Cmd::stages));
-    if (r != Reject::none) error(Cmd::stages, reason_of(r, PlanError{}), 0);
+    (void)play(upload_.profile, Cmd::stages);
+  }
+  // A staged profile to the App as a whole (an upload, or a robust Move's plan); false when the
+  // App refused it (the Error is sent).
+  bool play(const Profile& p, Cmd cmd) {
+    const Reject r = app_.submit_play(p, static_cast<std::uint8_t>(cmd));
+    if (r != Reject::none) {
+      error(cmd, reason_of(r, PlanError{}), 0);
+      return false;
+    }
+    moved();
+    return true;
+  }
+
+  // Profile 5: checked here (the fault latch, a holdable target, a start at rest), then asked of
+  // the planner; its answer is played (or refused) by collect_robust() once there is one.
+  void robust(const Move& mv) {
+    if constexpr (!Robust::kSupported) {
+      return error(Cmd::move, Reason::unsupported, kRobustProfile);
+    } else {
+      const ldm::Status st = app_.status();
+      if (st.state == AppState::fault) return error(Cmd::move, Reason::faulted, 0);
+      const Model& m = app_.model();
+      const PositionNm target{mv.target_um * 1000};
+      const std::int64_t hold_q16 =
+          fx::div_round(std::int64_t{target.nm()} * Duty::kOne, m.spec().gain_nm_per_duty);
+      if (fx::abs64(hold_q16) >= app_.limit().q16())
+        return error(Cmd::move, Reason::not_holdable,
+                     static_cast<std::uint16_t>(PlanError::target_not_holdable));
+      // At rest: holding a finished move (at the rest of its hold), or the bridge off at the
+      // spring's rest (0); and no motion command handed to the App that its tick may not have
+      // taken yet (the status would not show it). A robust Move still being planned has not
+      // moved anything: the new one replaces it from the same rest.
+      PositionNm start{};
+      if (motion_unseen(st)) {
+        return error(Cmd::move, Reason::busy, kBusyNotAtRest);
+      } else if (st.state == AppState::holding && st.move_done) {
+        start = st.target;
+      } else if (st.state == AppState::idle && st.estimate.nm() <= kRestToleranceNm &&
+                 st.estimate.nm() >= -kRestToleranceNm) {
+        start = PositionNm{0};
+      } else {
+        return error(Cmd::move, Reason::busy, kBusyNotAtRest);
+      }
+      RobustAsk ask;
+      ask.model = m.spec();
+      ask.limit = app_.limit();
+      ask.start = start;
+      ask.target = target;
+      ask.omega_pct = mv.robust_omega_pct;
+      ask.zeta_pct = mv.robust_zeta_pct;
+      RobustAnswer answer;
+      robust_state_.pending = true;  // (ask() replaces the one pending, if any)
+      robust_state_.target_nm = target.nm();
+      robust_state_.handed_over = false;
+      answer_robust(robust_.ask(ask, answer), answer);
+    }
+  }
+  // Main loop: the planner's answer, when there is one.
+  void collect_robust() {
+    if constexpr (Robust::kSupported) {
+      if (!robust_state_.pending) return;
+      RobustAnswer answer;
+      answer_robust(robust_.collect(answer), answer);
+    }
+  }
+  void answer_robust(RobustState state, const RobustAnswer& answer) {
+    if constexpr (Robust::kSupported) {
+      if (state == RobustState::pending) return;
+      robust_state_.pending = false;
+      if (state == RobustState::refused) return error(Cmd::move, answer.reason, answer.detail);
+      if (answer.profile.empty()) return error(Cmd::move, Reason::plan_failed, kRobustPlannerFailed);
+      robust_state_.handed_over = play(answer.profile, Cmd::move);  // (moved() stamped the tick)
+    }
+  }
+  // A motion command the App's tick may not have taken yet. The tick read after the submission
+  // is T: the tick that ends at T + 1 may have drained its queue before the submission, the one
+  // after it has taken the command (its serial is stored before the tick count moves on).
+  bool motion_unseen(const ldm::Status& st) const {
+    if constexpr (Robust::kSupported)
+      return robust_state_.motion_unseen && st.tick - robust_state_.motion_tick < 2;
+    else
+      return false;
+  }
+  // A robust Move the App's status does not show yet: being planned, or handed over and not yet
+  // taken by the App's tick.
+  bool robust_unseen(const ldm::Status& st) const {
+    if constexpr (Robust::kSupported)
+      return robust_state_.pending || (robust_state_.handed_over && motion_unseen(st));
+    else
+      return false;
+  }
+  std::int32_t robust_state_target() const {
+    if constexpr (Robust::kSupported)
+      return robust_state_.target_nm;
+    else
+      return 0;
   }
 
   void get(std::uint16_t id) {
@@ -419,6 +607,7 @@ class Node {
     const bool failed = s == hal::CanBusState::bus_off || s == hal::CanBusState::gone;
     if (failed && !bus_failed_) {
       app_.trip(Fault::bus_fault);
+      cancel_robust();
       submit_kind(CommandKind::estop, Cmd::estop);
     }
     bus_failed_ = failed;
@@ -454,6 +643,15 @@ class Node {
     std::uint8_t count = 0;  // 0: none in progress
     std::uint8_t next = 0;
   };
+  // A robust Move under way to the App (main loop), when the node has a robust planner.
+  struct RobustProgress {
+    bool pending = false;      // asked, no answer yet
+    bool handed_over = false;  // its profile went to the App (at motion_tick)
+    bool motion_unseen = false;
+    std::uint32_t motion_tick = 0;  // the App's tick read after the last motion command went to it
+    std::int32_t target_nm = 0;     // the robust Move's
+  };
+  struct NoRobustProgress {};
 
   AppT& app_;
   Store& store_;
@@ -468,6 +666,9 @@ class Node {
   CanFrame heartbeat_{}, status_{};
   bool heartbeat_waiting_ = false, status_waiting_ = false;
   Upload upload_{};
+  [[no_unique_address]] Robust robust_{};
+  [[no_unique_address]] std::conditional_t<Robust::kSupported, RobustProgress, NoRobustProgress>
+      robust_state_{};
   NodeCounters counters_{};
   std::uint32_t received_ = 0;
 

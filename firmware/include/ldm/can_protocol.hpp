@@ -21,8 +21,8 @@ namespace ldm::can {
 
 using hal::CanFrame;
 
-inline constexpr std::uint8_t kProtocolVersion = 1;
-inline constexpr std::uint8_t kBroadcast = 0;  // node 0: every node takes it (estop, stop, clear)
+inline constexpr std::uint8_t kProtocolVersion = 2;  // 2: Move is 7 bytes (the robust profile's set)
+inline constexpr std::uint8_t kBroadcast = 0;        // node 0: every node takes it (estop, stop, clear)
 inline constexpr std::uint8_t kMaxNode = 63;
 
 enum class Cmd : std::uint8_t {
@@ -62,10 +62,12 @@ enum class Reason : std::uint8_t {
   unknown_param = 9,       // detail: the parameter number
   save_failed = 10,        // the parameters could not be stored (detail: the store's code)
   not_broadcast = 11,      // a command nodes do not take from the broadcast id
-  unsupported = 12,        // valid, but not on this node (the robust profile; a remote frame
-                           // of a command)
+  unsupported = 12,        // valid, but not on this node (the robust profile on a node without
+                           // its planner; a remote frame of a command)
+  infeasible = 13,         // the robust profile: no staged profile within the duty limit settles
+                           // every plant of the uncertainty set
 };
-inline constexpr std::uint8_t kReasonCount = 13;
+inline constexpr std::uint8_t kReasonCount = 14;
 
 // The node's state (Heartbeat.state).
 enum class NodeState : std::uint8_t {
@@ -166,7 +168,8 @@ inline constexpr std::array<ValueName, kReasonCount> kReasonNames{{{0, "none"},
                                                                    {9, "unknown_param"},
                                                                    {10, "save_failed"},
                                                                    {11, "not_broadcast"},
-                                                                   {12, "unsupported"}}};
+                                                                   {12, "unsupported"},
+                                                                   {13, "infeasible"}}};
 
 constexpr const char* name_of(std::span<const ValueName> names, std::int64_t v) {
   for (const ValueName& n : names)
@@ -212,6 +215,12 @@ constexpr std::int64_t smax(unsigned bits) { return (std::int64_t{1} << (bits - 
 
 // |target| < 2^30 nm, the planner's range (planner.hpp).
 inline constexpr std::int64_t kMaxTargetUm = 1'073'741;
+// The robust profile's uncertainty (Move.robust_omega_pct, robust_zeta_pct): 0..50 % each.
+inline constexpr std::int64_t kMaxRobustPct = 50;
+// Move.profile's robust kind, and the details of its refusals (besides those every Move has).
+inline constexpr std::uint8_t kRobustProfile = 5;
+inline constexpr std::uint16_t kBusyNotAtRest = 1;          // busy: the node is not at rest
+inline constexpr std::uint16_t kRobustPlannerFailed = 256;  // plan_failed: the planner itself failed
 
 // The table. Order is by command number; message_of(cmd) finds one.
 inline constexpr std::array<Message, 13> kMessages{{
@@ -251,13 +260,17 @@ inline constexpr std::array<Message, 13> kMessages{{
     {"Move",
      Cmd::move,
      Sender::host,
-     5,
+     7,
      false,
      false,
-     2,
+     4,
      {{{"target_um", 0, 32, true, -kMaxTargetUm, kMaxTargetUm, "um"},
-       {"profile", 32, 8, false, 0, 5, "", kProfileNames}}},
-     "Move to rest at target_um with the profile kind (the paper's kinds use the last PaperTimes)"},
+       {"profile", 32, 8, false, 0, 5, "", kProfileNames},
+       {"robust_omega_pct", 40, 8, false, 0, kMaxRobustPct, "%"},
+       {"robust_zeta_pct", 48, 8, false, 0, kMaxRobustPct, "%"}}},
+     "Move to rest at target_um with the profile kind (the paper's kinds use the last PaperTimes; "
+     "robust plans for omega and zeta within +-robust_omega_pct and +-robust_zeta_pct, 0 for the "
+     "other kinds)"},
     {"PaperTimes",
      Cmd::paper_times,
      Sender::host,
@@ -451,10 +464,13 @@ struct Error {
 struct Move {
   static constexpr Cmd kCmd = Cmd::move;
   std::int32_t target_um = 0;
-  std::uint8_t profile = 0;  // kProfileNames
-  constexpr Values to_values() const { return {target_um, profile}; }
+  std::uint8_t profile = 0;           // kProfileNames
+  std::uint8_t robust_omega_pct = 0;  // the robust profile's uncertainty (0 for the other kinds)
+  std::uint8_t robust_zeta_pct = 0;
+  constexpr Values to_values() const { return {target_um, profile, robust_omega_pct, robust_zeta_pct}; }
   static constexpr Move from_values(const Values& v) {
-    return {static_cast<std::int32_t>(v[0]), static_cast<std::uint8_t>(v[1])};
+    return {static_cast<std::int32_t>(v[0]), static_cast<std::uint8_t>(v[1]), static_cast<std::uint8_t>(v[2]),
+            static_cast<std::uint8_t>(v[3])};
   }
 };
 struct PaperTimes {

@@ -51,12 +51,20 @@ constexpr SignalComment kSignalComments[] = {
      "profile, rounds to 0 ticks; not_holdable and plan_failed: the PlanError (0 duty_limit_invalid, "
      "1 target_not_holdable, 2 state_out_of_range, 3 move_too_long, 4 no_trim_solution); "
      "profile_incomplete: the stage index expected; unknown_param: the parameter number; save_failed: "
-     "the store's code; unsupported: the profile for a Move, else 0; otherwise 0"},
+     "the store's code; unsupported: the profile for a Move, else 0; busy: 1 for a robust Move while "
+     "the node is not at rest, else 0; plan_failed for a robust Move: 256, its planner failed; "
+     "otherwise 0"},
     {"Move", "target_um",
      "Rest position; its hold duty must be below the duty limit (else not_holdable). |target| < 2^30 nm"},
     {"Move", "profile",
      "0 optimal (computed), 1 single, 2 dual, 3 triple, 4 quadruple (2..4 use the last PaperTimes), 5 "
-     "robust (not on this firmware: Error unsupported)"},
+     "robust, from rest (planned on the host by ldm-node and ldmd; the boards answer Error unsupported)"},
+    {"Move", "robust_omega_pct",
+     "The robust profile's set: omega within +-this % of the calibration's; 0 for profiles 0..4 (else "
+     "out_of_range)"},
+    {"Move", "robust_zeta_pct",
+     "The robust profile's set: zeta within +-this % of the calibration's; 0 for profiles 0..4 (else "
+     "out_of_range)"},
     {"PaperTimes", "t1_us", "First stage of dual, triple and quadruple (rounded to whole ticks)"},
     {"PaperTimes", "t2_us", "Second stage of triple and quadruple (rounded to whole ticks)"},
     {"PaperTimes", "t3_us", "Third stage of quadruple (rounded to whole ticks)"},

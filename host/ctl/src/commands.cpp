@@ -107,7 +107,14 @@ int act(const Request& rq, Link& link) {
       frames.push_back(can::encode(n, rq.move));
       commands.push_back(static_cast<std::uint8_t>(can::Cmd::move));
       const char* profile = can::name_of(can::kProfileNames, rq.move.profile);
-      what = "move to " + mm_of(rq.move.target_um) + " (" + profile + ")";
+      what = "move to " + mm_of(rq.move.target_um) + " (" + profile;
+      if (rq.move.profile == can::kRobustProfile) {
+        what += ", omega +-" + std::to_string(rq.move.robust_omega_pct) + " %, zeta +-" +
+                std::to_string(rq.move.robust_zeta_pct) + " %";
+        j["robust_omega_pct"] = rq.move.robust_omega_pct;
+        j["robust_zeta_pct"] = rq.move.robust_zeta_pct;
+      }
+      what += ")";
       j["target_um"] = rq.move.target_um;
       j["profile"] = profile;
       break;
@@ -139,6 +146,11 @@ int act(const Request& rq, Link& link) {
   for (const hal::CanFrame& f : frames) link.send(f, deadline);
   const auto sent_at = Clock::now();
   const bool moves = rq.op == Op::move || rq.op == Op::stop || rq.op == Op::stages;
+  // The robust profile is planned by the node after it has taken the frame (up to about a
+  // second), and refused only then if no profile settles its set: without --wait, the command is
+  // confirmed once a heartbeat says the profile plays (moving), or has played (idle, done).
+  const bool planned_later = rq.op == Op::move && rq.move.profile == can::kRobustProfile;
+  const bool watch = rq.wait || planned_later;
   // The marker: a GetParam after the command's frames. The node handles its frames in order, so
   // its answer (a ParamValue, told apart from every other frame) says it has the command; what
   // the node refuses when it takes it follows within a tick or two. A heartbeat describes the
@@ -157,13 +169,13 @@ int act(const Request& rq, Link& link) {
   std::optional<can::Heartbeat> last;
   for (;;) {
     const auto now = Clock::now();
-    if (!rq.wait && now - sent_at >= kConfirmWindow && (taken_at || n == can::kBroadcast)) {
+    if (!rq.wait && !planned_later && now - sent_at >= kConfirmWindow && (taken_at || n == can::kBroadcast)) {
       j["ok"] = true;
       j["done"] = false;
       print(rq, node_text(n) + " " + what + ": " + (rq.op == Op::estop ? "sent" : "accepted"), j);
       return 0;
     }
-    if (rq.wait && taken_at && now - *taken_at >= kFresh && now - last_heard >= kAskEvery) {
+    if (watch && taken_at && now - *taken_at >= kFresh && now - last_heard >= kAskEvery) {
       link.send(ask, deadline);
       last_heard = now;
     }
@@ -176,7 +188,8 @@ int act(const Request& rq, Link& link) {
                        j);
       return failure(
           rq,
-          node_text(n) + ": " + what + " not done within " + seconds_text(rq.timeout_s) +
+          node_text(n) + ": " + what + (rq.wait ? " not done" : " not planned") + " within " +
+              seconds_text(rq.timeout_s) +
               (last ? " (last heartbeat: " + heartbeat_text(*last) + ")" : std::string(" (no heartbeat)")),
           j);
     }
@@ -201,7 +214,25 @@ int act(const Request& rq, Link& link) {
     const can::Heartbeat& hb = d.msg;
     last = hb;
     last_heard = Clock::now();
-    if (!rq.wait || !taken_at || last_heard - *taken_at < kFresh) continue;
+    if (!watch || !taken_at || last_heard - *taken_at < kFresh) continue;
+    if (!rq.wait) {  // planned_later: confirmed once the profile plays (or has played)
+      if (hb.state == can::NodeState::fault)
+        return failure(rq,
+                       node_text(n) + " went to its fault state (fault=" + fault_name(hb.fault) +
+                           ") before the " + what + " was planned",
+                       j);
+      if (hb.state == can::NodeState::moving || (hb.state == can::NodeState::idle && hb.move_done)) {
+        j["ok"] = true;
+        j["done"] = hb.state == can::NodeState::idle;
+        j["heartbeat"] = heartbeat_json(hb);
+        print(rq,
+              node_text(n) + " " + what + ": planned, " +
+                  (hb.state == can::NodeState::idle ? "done" : "playing"),
+              j);
+        return 0;
+      }
+      continue;
+    }
     bool done = false;
     switch (rq.op) {
       case Op::estop: done = hb.state == can::NodeState::fault; break;

@@ -152,10 +152,16 @@ std::string reason_text(const can::Error& e) {
       return name + " (signal " + detail + " is outside its range)";
     case Reason::not_holdable:
       return name + " (the target needs a hold duty at or beyond the node's duty limit)";
-    case Reason::busy: return name + " (the node's command queue was full: try again)";
+    case Reason::busy:
+      if (m != nullptr && m->cmd == can::Cmd::move && e.detail == can::kBusyNotAtRest)
+        return name +
+               " (the robust profile plans from rest: wait until the node's move is done, move --wait)";
+      return name + " (the node's command queue was full: try again)";
     case Reason::faulted:
       return name + " (the node is in its fault state: clear it first, ldmctl clear; its heartbeat says why)";
     case Reason::plan_failed:
+      if (e.detail == can::kRobustPlannerFailed)
+        return name + " (the robust planner failed: the node's log says why)";
       return name + " (the planner: " +
              (e.detail <= static_cast<std::uint16_t>(PlanError::no_trim_solution)
                   ? std::string(to_string(static_cast<PlanError>(e.detail)))
@@ -176,6 +182,10 @@ std::string reason_text(const can::Error& e) {
       }
       return name + " (valid, but not on this node)";
     }
+    case Reason::infeasible:
+      return name +
+             " (no staged profile within the node's duty limit settles every plant of the uncertainty set: "
+             "a narrower set, or a longer move, may)";
   }
   return name + " (detail " + detail + ")";
 }

@@ -79,13 +79,14 @@ struct Flags {
   std::string interface, serial, socket, baud, bitrate, node = "1", timeout_s = "5";
   bool wait = false, json = false;
   std::string target_mm, profile = "optimal", t_ms[3];
+  std::string robust_pct[2] = {"10", "0"};  // omega, zeta
   std::vector<std::string> stages;
   std::string param, value;
   std::string count, duration_s;
   std::string scan_timeout_ms = "500";
   CLI::Option *interface_opt = nullptr, *serial_opt = nullptr, *socket_opt = nullptr, *baud_opt = nullptr,
               *bitrate_opt = nullptr, *node_opt = nullptr, *timeout_opt = nullptr, *profile_opt = nullptr,
-              *t_opt[3] = {}, *count_opt = nullptr, *duration_opt = nullptr;
+              *t_opt[3] = {}, *robust_opt[2] = {}, *count_opt = nullptr, *duration_opt = nullptr;
 };
 
 bool given(const CLI::Option* o) { return o != nullptr && o->count() > 0; }
@@ -130,6 +131,25 @@ void build_move(const Flags& f, Request& r) {
          " (one PaperTimes frame sets them together), or none to use the node's last ones");
   }
   r.send_times = count != 0;
+
+  // The robust profile's uncertainty set: whole percent, 0..50 each (the Move's own fields, 0 for
+  // the other kinds).
+  static const char* const pct_flags[] = {"--robust-omega-pct", "--robust-zeta-pct"};
+  static const char* const pct_signals[] = {"robust_omega_pct", "robust_zeta_pct"};
+  std::uint8_t* const pct_fields[] = {&r.move.robust_omega_pct, &r.move.robust_zeta_pct};
+  for (int i = 0; i < 2; ++i) {
+    const std::string flag = pct_flags[i];
+    if (*profile != can::kRobustProfile) {
+      if (given(f.robust_opt[i])) fail(flag + ": only --profile robust uses it");
+      continue;
+    }
+    const auto pct = parse_number(f.robust_pct[i]);
+    if (!pct) fail(flag + ": '" + f.robust_pct[i] + "' is not a number (percent)");
+    const std::int64_t whole_pct = whole(flag + " " + fmt(*pct) + " %", *pct, 1.0, "percent");
+    check_range(flag, can::Cmd::move, pct_signals[i], whole_pct,
+                [](std::int64_t v) { return std::to_string(v) + " %"; });
+    *pct_fields[i] = static_cast<std::uint8_t>(whole_pct);
+  }
 }
 
 void build_stages(const Flags& f, Request& r) {
@@ -286,6 +306,7 @@ Exit status: 0 success; 1 a node refused the command (its reason is printed), no
 Examples:
   ldmctl --interface can0 move 5 --wait
   ldmctl --serial /dev/ttyACM0 --node 2 move -3.5 --profile quadruple --t1-ms 20 --t2-ms 8 --t3-ms 2
+  ldmctl --socket /run/ldmd/ldmd.sock move 4 --profile robust --robust-omega-pct 20 --wait
   ldmctl --interface can0 stages 60:2 -60:1 7.5 --wait
   ldmctl --interface can0 set heartbeat_ms 50 && ldmctl --interface can0 save
   ldmctl --interface can0 monitor --count 20 --json
@@ -295,10 +316,15 @@ Examples:
 constexpr const char* kMoveFooter = R"(
 optimal is the time-optimal move the node plans for its calibration; single, dual, triple and
 quadruple are the paper's staged kinds at the node's duty limit, timed by the node's last
-PaperTimes, or by --t1-ms.. (a PaperTimes frame first: give every time the kind uses). robust is in
-the protocol's table; no node supports it yet. With --wait the move is done when the node's
-heartbeat says its hold stage plays: at rest on target for optimal, while a paper kind timed for
-another plant may still ring into its hold.)";
+PaperTimes, or by --t1-ms.. (a PaperTimes frame first: give every time the kind uses). robust is
+the fastest staged profile (up to 18 stages) that settles every plant with omega within
++-P % and zeta within +-Z % of the node's calibration (--robust-omega-pct P, default 10;
+--robust-zeta-pct Z, default 0; whole percent, 0..50 each), planned by the node on its host
+(ldm-node, ldmd: tens of ms to about a second; the boards answer unsupported). It starts from
+rest: move there first with --wait (else the node answers busy). Without --wait, ldmctl waits for
+the plan (the node's Error, or its heartbeat saying the profile plays). With --wait the move is
+done when the node's heartbeat says its hold stage plays: at rest on target for optimal and
+robust, while a paper kind timed for another plant may still ring into its hold.)";
 
 constexpr const char* kStagesFooter = R"(
 Each stage is a signed duty in % (0.01 % steps, within the node's duty limit) and its duration in
@@ -400,6 +426,12 @@ Parsed parse(int argc, const char* const* argv) {
                                        "second drive stage of quadruple"};
     f.t_opt[i] = move->add_option("--t" + std::to_string(i + 1) + "-ms", f.t_ms[i], help[i])->type_name("MS");
   }
+  f.robust_opt[0] = move->add_option("--robust-omega-pct", f.robust_pct[0],
+                                     "robust: omega uncertainty, +- whole % 0..50 (default 10)")
+                        ->type_name("P");
+  f.robust_opt[1] = move->add_option("--robust-zeta-pct", f.robust_pct[1],
+                                     "robust: zeta uncertainty, +- whole % 0..50 (default 0)")
+                        ->type_name("Z");
   CLI::App* stages =
       app.add_subcommand("stages", "Play an explicit profile: DUTY_PCT:DURATION_MS ..., the last holds");
   stages->add_option("STAGE", f.stages, "DUTY_PCT:DURATION_MS (the last one's duration may be omitted)")

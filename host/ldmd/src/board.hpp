@@ -12,6 +12,7 @@
 #include "ldm/can_node.hpp"
 #include "ldm/hal/linux/linux_bridge.hpp"
 #include "ldm/node/param_file.hpp"
+#include "ldm/node/robust_planner.hpp"
 #include "ldm/runtime/pi_mutex.hpp"
 #include "ldm/runtime/tick_loop.hpp"
 
@@ -22,7 +23,8 @@ struct NullWatchdog {
   void feed() noexcept {}
 };
 using DaemonApp = App<hal::linux_gpio::LinuxBridge, NullWatchdog, runtime::PiMutex>;
-using DaemonNode = can::Node<DaemonApp, node::ParamFile>;
+// The robust profile (Move profile 5) planned on a worker thread (ldm/node/robust_planner.hpp).
+using DaemonNode = can::Node<DaemonApp, node::ParamFile, node::ThreadedRobustPlanner>;
 
 // The board: the bridge, the application and its node. Built once, torn down after the tick
 // thread has been joined; the bridge last (its outputs' destructors release the hardware).

@@ -82,6 +82,9 @@ atomically (FILE.tmp, fsync, rename) and override the configuration's values at 
 Real time: SCHED_FIFO at [tick] priority and mlockall; without the permission a warning, and the
   ticks run at normal priority (late ticks counted). The tick loop's wake latency (p50, p99,
   p99.9, max) is printed at exit and on SIGUSR1.
+Move profile 5 (robust): planned here from rest (host/robust's LP, on a worker thread at nice
+  10: tens of ms to about a second, the ticks and the bus run on meanwhile), then played as a
+  staged profile; one line per plan on stderr.
 SIGTERM, SIGINT: bridge off, lines released, PWM disabled, a summary line, exit 0.
 Exit status: 0 stopped by a signal or --duration-s, or --check passed; 1 the hardware or the
   system refused (a chip, line or PWM missing or busy, no permission, the CAN interface gone);
@@ -314,6 +317,9 @@ int run(const Options& o) {
     const AppConfig config{Duty::from_centi_pct(p.duty_limit_pct_x100),
                            ticks_covering(kPlanDeadlineUs, static_cast<std::uint32_t>(p.tick_us)), Ticks{0}};
     board = std::make_unique<Board>(std::move(bridge), model.value(), config, p, store);
+    // One line per robust plan (from the planner's worker thread).
+    board->node->robust_planner().set_log(
+        [](const std::string& line) { std::fprintf(stderr, "ldmd: %s\n", line.c_str()); });
   } catch (const std::runtime_error& e) {
     std::fprintf(stderr, "ldmd: %s\n", e.what());
     return 1;

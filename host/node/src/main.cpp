@@ -40,6 +40,7 @@
 #include "ldm/hal/linux/socketcan.hpp"
 #include "ldm/host/plant.hpp"
 #include "ldm/node/param_file.hpp"
+#include "ldm/node/robust_planner.hpp"
 #include "ldm/node/sim_board.hpp"
 #include "ldm/runtime/node_loop.hpp"
 #include "ldm/runtime/pi_mutex.hpp"
@@ -55,7 +56,8 @@ using namespace ldm;
 using hal::linux_can::SocketCan;
 
 using NodeApp = node::SimApp;
-using CanNode = can::Node<NodeApp, node::ParamFile>;
+// The robust profile (Move profile 5) planned on a worker thread (ldm/node/robust_planner.hpp).
+using CanNode = can::Node<NodeApp, node::ParamFile, node::ThreadedRobustPlanner>;
 
 std::string fmt(const char* format, double v) {
   char text[64];
@@ -275,6 +277,9 @@ int run(const node::Options& o) {
   const AppConfig config{Duty::from_centi_pct(p.duty_limit_pct_x100),
                          ticks_covering(kPlanDeadlineUs, static_cast<std::uint32_t>(p.tick_us)), Ticks{0}};
   auto board = std::make_unique<Board>(model.value(), config, p, store, std::move(plant));
+  // One line per robust plan (from the planner's worker thread).
+  board->node->robust_planner().set_log(
+      [](const std::string& line) { std::fprintf(stderr, "ldm-node: %s\n", line.c_str()); });
   const auto tick_us = static_cast<std::uint32_t>(p.tick_us);
   const double tick_s = tick_us * 1e-6;
   Board& b = *board;

@@ -54,6 +54,9 @@ gone (deleted, set down): bridge off, exit 1.
 Real time: the tick thread asks for SCHED_FIFO and the process for mlockall; without the
   permission it warns once and runs at normal priority. Late ticks (started a whole tick or more
   after their deadline) are counted; the plant still advances one tick per tick.
+Move profile 5 (robust): planned here from rest (host/robust's LP over the uncertainty set the
+  Move names, on a worker thread at nice 10: tens of ms to about a second, the ticks and the bus
+  run on meanwhile), then played as a staged profile; one line per plan on stderr.
 SIGTERM, SIGINT or the end of --duration-s: bridge off, a summary line on stderr, exit 0.
 Exit status: 0 stopped by a signal or --duration-s; 1 runtime failure (no CAN in this kernel, the
   interface missing or gone, a breakdown of the plant model, cannot write --state-out); 2 bad input

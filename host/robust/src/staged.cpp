@@ -453,4 +453,6 @@ RobustPlan plan_robust(const RobustRequest& rq) {
   return finish();
 }
 
+void release_thread_solver() { glp_free_env(); }
+
 }  // namespace ldm::robust

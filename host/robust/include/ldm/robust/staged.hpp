@@ -84,4 +84,9 @@ std::vector<PlantSample> design_set(const RobustRequest& request);
 
 RobustPlan plan_robust(const RobustRequest& request);
 
+// Frees the LP solver's state of the calling thread (GLPK keeps one environment per thread): a
+// thread that planned calls it before it ends, or its environment leaks. Planning again
+// afterwards is fine (a new environment is made).
+void release_thread_solver();
+
 }  // namespace ldm::robust
