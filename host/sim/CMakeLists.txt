@@ -1,4 +1,5 @@
-# ldm-sim: the simulator (firmware in the loop with the host plant) and the paper reproduction.
+# ldm-sim: the simulator (firmware in the loop with the host plant), the paper reproduction, the
+# robustness sweep and the identification of a recording.
 find_package(CLI11 CONFIG REQUIRED)
 find_package(tomlplusplus REQUIRED)
 find_package(nlohmann_json REQUIRED)
@@ -13,13 +14,14 @@ target_include_directories(ldm_plant_file PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src
 target_link_libraries(ldm_plant_file PUBLIC ldm_plant PRIVATE tomlplusplus::tomlplusplus)
 
 add_executable(ldm-sim
+  src/identify.cpp
   src/main.cpp
   src/options.cpp
   src/out_files.cpp
   src/output.cpp
   src/paper.cpp
   src/robustness.cpp)
-target_link_libraries(ldm-sim PRIVATE ldm_sim ldm_plant_file ldm_robust ldm_host_text CLI11::CLI11 tomlplusplus::tomlplusplus
+target_link_libraries(ldm-sim PRIVATE ldm_sim ldm_plant_file ldm_robust ldm_identify ldm_host_text CLI11::CLI11 tomlplusplus::tomlplusplus
                       nlohmann_json::nlohmann_json)
 # The plot scripts are found next to the binary (copied there below) or, failing that, at their
 # source paths as this build saw them.

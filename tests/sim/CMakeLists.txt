@@ -17,3 +17,10 @@ target_include_directories(test_calibration PRIVATE ${PROJECT_SOURCE_DIR}/boards
 # The robust planner's claims through the simulator's closed loop (sim::run), on plants off its
 # design samples, against the minimax bound and the shapers.
 ldm_add_test(test_robust_moves SOURCES test_robust_moves.cpp LIBS ldm_sim ldm_robust ldm_analysis)
+
+# `ldm-sim identify` and host/identify: recordings of the simulator with noise added, identified
+# against the firmware's calibration; the plant file's round trip; bad input.
+ldm_add_test(test_identify SOURCES sim_cli.cpp test_identify.cpp
+  LIBS ldm_identify ldm_sim ldm_plant_file nlohmann_json::nlohmann_json)
+target_compile_definitions(test_identify PRIVATE LDM_SIM_EXE="$<TARGET_FILE:ldm-sim>")
+add_dependencies(test_identify ldm-sim)

@@ -1,11 +1,13 @@
 // ldm-sim: simulates a staged-profile move of the LDM through the firmware-in-the-loop runner
 // and reports metrics (summary, JSON, CSV), reproduces the paper (`ldm-sim paper`), or sweeps the
-// model error of every profile (`ldm-sim robustness`).
+// model error of every profile (`ldm-sim robustness`), or identifies the model from a recording
+// (`ldm-sim identify`).
 #include <cstdio>
 #include <exception>
 #include <iostream>
 #include <new>
 
+#include "identify.hpp"
 #include "ldm/sim/runner.hpp"
 #include "options.hpp"
 #include "output.hpp"
@@ -73,6 +75,10 @@ int main(int argc, char** argv) {
       }
       case cli::Mode::robustness: {
         const int status = cli::run_robustness(parsed.robustness);
+        return status != 0 ? status : flushed_stdout(0);
+      }
+      case cli::Mode::identify: {
+        const int status = cli::run_identify(parsed.identify);
         return status != 0 ? status : flushed_stdout(0);
       }
       case cli::Mode::simulate: return simulate(parsed.sim);

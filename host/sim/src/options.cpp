@@ -97,6 +97,8 @@ struct Flags {
   std::string out_dir = "paper-out";
   std::string robustness_out = "robustness-out", robustness_points = "41";
   bool robustness_no_bound = false;
+  std::string identify_csv, identify_out, identify_tick_us;
+  bool identify_json = false;
   std::map<std::string, CLI::Option*> given;  // flag name -> option, to ask count()
 };
 
@@ -508,7 +510,48 @@ Examples:
   ldm-sim --profile zvd --target-mm 5 --true-scale mass=1.1
   ldm-sim --profile robust --robust-omega-pct 10 --target-mm 5 --true-scale mass=0.83
   ldm-sim paper --out paper-out
-  ldm-sim robustness --out robustness-out)";
+  ldm-sim robustness --out robustness-out
+  ldm-sim --target-mm 5 --csv rec.csv && ldm-sim identify rec.csv --out plant.toml)";
+
+constexpr const char* kIdentifyFooter = R"(
+Identifies the drive's model from a recorded position response (a commissioning run with a position
+sensor, or ldm-sim's own --csv): natural frequency omega, damping ratio zeta and gain (rest position
+per unit duty), with standard errors and ~95 % intervals.
+CSV: ldm-sim's format, a header naming the columns (t_s,x_m,v_mps,duty,current_a as ldm-sim --csv
+writes it): t_s (s), x_m (m) and duty (signed, -1..1) are found by name, other columns are ignored.
+The times must increase uniformly (to 1e-9 of the time scale), at least 50 samples, every value a
+finite number. The duty of a line is the one applied during the interval ending at its t_s (as
+ldm-sim writes it): the first line's held the coil before the recording, which must start at rest;
+the duty must change (any sequence: a move, steps, stages).
+Model: x'' + 2 zeta w x' + w^2 x = w^2 g u with u the duty held over each interval (zero-order hold),
+at rest before the first sample at the position the first duty holds, read by the sensor as
+x + offset (the sensor's zero is arbitrary: the offset is fitted too). Back-EMF damping (Kf Ke / R)
+shows in zeta, as the firmware's calibration counts it.
+Method: output-error least squares on the exact discrete model (the matrix exponential of each
+interval), Levenberg-Marquardt over omega, zeta, gain and offset, started from linear ARX fits
+x[k+1] = a1 x[k] + a2 x[k-1] + b1 u[k] + b2 u[k-1] + c (on every 1st, 2nd, 4th, ... sample; their
+discrete poles give omega and zeta) and a coarse grid over 5..500 rad/s; the lowest residual wins.
+Standard errors from the Jacobian: cov = s^2 (J^T J)^-1, s^2 = RSS / (n - 4); intervals value
++- t(0.975, n - 4) x stderr. They assume white residuals: the residuals' lag-1 autocorrelation is
+printed, with a note when it is far from 0 (the model misses part of the response, or the sensor's
+noise is coloured: the intervals are then too narrow).
+--out plant.toml: a plant file for ldm-sim --plant (and ldm-node, ldmd): the ideal plant with the
+identified dynamics on the default plant's mass (0.01 kg), resistance (3.6 ohm) and supply (12 V),
+which the ideal model's response does not depend on (stiffness m w^2, damping 2 zeta sqrt(k m),
+force constant g k R / V; inductance, back-EMF and friction 0; the default plant's end stops,
+widened to the positions recorded), and an [identified] table with the estimates, their standard
+errors and correlations, and the CSV's name.
+--tick-us: the firmware tick the calibration (omega, zeta, gain in the firmware's units) is checked
+and reported at; default the recording's sample interval when it is a whole 20..1000 us, else 100.
+Exit status: 0; 2 for bad input (one line naming the problem: unreadable file, missing column,
+non-finite value, time not increasing or not uniform, too few samples, constant duty; nothing is
+written); 1 when the fit does not converge or its omega, zeta or gain is outside the firmware's range
+(omega 5..500 rad/s, zeta 0..1.5), or the plant file cannot be written.
+Examples:
+  ldm-sim --target-mm 5 --csv rec.csv
+  ldm-sim identify rec.csv
+  ldm-sim identify rec.csv --json --out plant.toml
+  ldm-sim --plant plant.toml --target-mm 5)";
 
 }  // namespace
 
@@ -617,6 +660,22 @@ DIR/settling_<plant>.csv and DIR/robustness_<plant>.png (settling time against t
 drawn by plot_robustness.py with /usr/bin/python3 (or $LDM_PYTHON) and matplotlib: install
 python3-matplotlib). Progress on stderr. Exit status 0; 1 if anything fails (the CSVs are written
 before the figures); 2 for bad input.)");
+  CLI::App* identify = app.add_subcommand(
+      "identify",
+      "Identify omega, zeta and the gain, with their uncertainty, from a recorded position response");
+  identify->add_option("FILE", f.identify_csv, "the recording: ldm-sim's CSV (t_s, x_m, duty; see below)")
+      ->type_name("FILE.csv")
+      ->required();
+  identify->add_flag("--json", f.identify_json, "print one JSON object with the estimates");
+  identify
+      ->add_option("--out", f.identify_out,
+                   "write a plant file of the identified model (with an [identified] table) for --plant")
+      ->type_name("plant.toml");
+  identify
+      ->add_option("--tick-us", f.identify_tick_us,
+                   "firmware tick for the calibration, whole us in 20..1000 (default: the sample interval)")
+      ->type_name("US");
+  identify->footer(kIdentifyFooter);
   app.require_subcommand(0, 1);
 
   ParseResult r;
@@ -663,6 +722,27 @@ before the figures); 2 for bad input.)");
         fail("robustness: --points: must be an odd whole number in 3..401 (got " + f.robustness_points + ")");
       r.robustness.points = static_cast<int>(points);
       r.robustness.bound = !f.robustness_no_bound;
+      return r;
+    }
+    if (identify->parsed()) {
+      // The recording decides the plant: flags of a single run do not apply.
+      for (const auto& [name, option] : f.given) {
+        if (option->count() > 0)
+          fail("identify: " + name + " does not apply (identify's options go after 'identify')");
+      }
+      r.mode = Mode::identify;
+      if (f.identify_csv.empty()) fail("identify: empty file name");
+      r.identify.csv_path = f.identify_csv;
+      r.identify.json = f.identify_json;
+      if (identify->count("--out") > 0 && f.identify_out.empty()) fail("identify: --out: empty file name");
+      r.identify.out_path = f.identify_out;
+      if (identify->count("--tick-us") > 0) {
+        const double tick_us = number_of("identify: --tick-us", f.identify_tick_us);
+        if (!(tick_us >= 20.0 && tick_us <= 1000.0) || tick_us != std::round(tick_us))
+          fail("identify: --tick-us: must be a whole number of microseconds in 20..1000 (got " +
+               fmt(tick_us) + ")");
+        r.identify.tick_s = tick_us * 1e-6;
+      }
       return r;
     }
     r.sim = build(f);

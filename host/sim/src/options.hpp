@@ -29,13 +29,24 @@ struct RobustnessOptions {
   bool bound = true;  // the minimax bound (LPs, about a minute); --no-bound leaves it out
 };
 
-enum class Mode { simulate, paper, robustness, exit };
+// `ldm-sim identify FILE.csv`: omega, zeta and the gain from a recorded position response.
+struct IdentifyOptions {
+  std::string csv_path;
+  std::string out_path;  // --out: the plant file to write (empty: none)
+  bool json = false;
+  // --tick-us: the firmware tick the calibration is checked and reported at; 0 when not given
+  // (the recording's sample interval when it is a valid tick, else 100 us).
+  double tick_s = 0.0;
+};
+
+enum class Mode { simulate, paper, robustness, identify, exit };
 
 struct ParseResult {
   Mode mode = Mode::exit;
   SimOptions sim;
   PaperOptions paper;
   RobustnessOptions robustness;
+  IdentifyOptions identify;
   // Mode::exit only: 0 with `text` for stdout (--help, --version), or 2 with `text` the
   // one-line message for stderr (already prefixed "ldm-sim: ").
   int exit_status = 0;

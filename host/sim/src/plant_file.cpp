@@ -1,4 +1,5 @@
-// Reads ldm-sim's TOML plant file and holds the table of plant parameters shared with the flags.
+// Reads and writes ldm-sim's TOML plant file and holds the table of plant parameters shared with
+// the flags.
 #include "plant_file.hpp"
 
 #include <fcntl.h>
@@ -10,6 +11,7 @@
 #include <cerrno>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <sstream>
 
@@ -84,6 +86,100 @@ std::string describe(const toml::source_region& where) {
   return os.str();
 }
 
+using I = IdentifiedModel;
+
+// The numeric keys of [identified]: the six the identification is (value and standard error of
+// omega, zeta and gain) are required.
+struct IdentifiedField {
+  const char* key;
+  double I::*member;
+  bool required;
+  bool non_negative;
+};
+const std::array<IdentifiedField, 16> kIdentifiedFields{{
+    {"omega_rad_s", &I::omega_rad_s, true, false},
+    {"omega_rad_s_stderr", &I::omega_rad_s_stderr, true, true},
+    {"zeta", &I::zeta, true, false},
+    {"zeta_stderr", &I::zeta_stderr, true, true},
+    {"gain_m_per_duty", &I::gain_m_per_duty, true, false},
+    {"gain_m_per_duty_stderr", &I::gain_m_per_duty_stderr, true, true},
+    {"offset_m", &I::offset_m, false, false},
+    {"offset_m_stderr", &I::offset_m_stderr, false, true},
+    {"correlation_omega_zeta", &I::correlation_omega_zeta, false, false},
+    {"correlation_omega_gain", &I::correlation_omega_gain, false, false},
+    {"correlation_zeta_gain", &I::correlation_zeta_gain, false, false},
+    {"t_quantile", &I::t_quantile, false, true},
+    {"rms_residual_m", &I::rms_residual_m, false, true},
+    {"residual_lag1", &I::residual_lag1, false, false},
+    {"samples", &I::samples, false, true},
+    {"sample_interval_s", &I::sample_interval_s, false, true},
+}};
+
+std::optional<std::string> read_identified(const toml::table& table, IdentifiedModel& out) {
+  IdentifiedModel read;
+  for (const auto& [name, node] : table) {
+    const std::string key{name.str()};
+    if (key == "source_csv" || key == "method") {
+      if (!node.is_string()) return describe(node.source()) + ": identified." + key + " must be a string";
+      (key == "source_csv" ? read.source_csv : read.method) = node.value<std::string>().value_or("");
+      continue;
+    }
+    const IdentifiedField* field = nullptr;
+    for (const IdentifiedField& f : kIdentifiedFields) {
+      if (key == f.key) field = &f;
+    }
+    if (field == nullptr) {
+      std::string known = "source_csv, method";
+      for (const IdentifiedField& f : kIdentifiedFields) known += std::string(", ") + f.key;
+      return describe(node.source()) + ": unknown key identified." + key + " (known: " + known + ")";
+    }
+    if (!node.is_number()) return describe(node.source()) + ": identified." + key + " must be a number";
+    const double value = node.value<double>().value_or(0.0);
+    if (!std::isfinite(value) || (field->non_negative && value < 0.0))
+      return describe(node.source()) + ": identified." + key + ": must be a finite number" +
+             (field->non_negative ? " >= 0" : "") + " (got " + format_value(value) + ")";
+    read.*(field->member) = value;
+  }
+  for (const IdentifiedField& f : kIdentifiedFields) {
+    if (f.required && !table.contains(f.key)) return std::string("[identified] lacks ") + f.key;
+  }
+  out = read;
+  return std::nullopt;
+}
+
+// A TOML basic string: quotes, backslashes and control characters escaped.
+std::string toml_string(const std::string& text) {
+  std::string out = "\"";
+  for (const char ch : text) {
+    const auto byte = static_cast<unsigned char>(ch);
+    if (ch == '"' || ch == '\\') {
+      out += '\\';
+      out += ch;
+    } else if (byte < 0x20 || byte == 0x7f) {
+      char code[8];
+      std::snprintf(code, sizeof code, "\\u%04x", byte);
+      out += code;
+    } else {
+      out += ch;
+    }
+  }
+  return out + "\"";
+}
+
+// The shortest of 15..17 significant digits that reads back as the same double (0.01, not
+// 0.01000000000000000021).
+std::string exact(double value) {
+  char text[40];
+  for (int digits = 15; digits <= 17; ++digits) {
+    std::snprintf(text, sizeof text, "%.*g", digits, value);
+    if (std::strtod(text, nullptr) == value) break;
+  }
+  std::string out = text;
+  // A TOML float needs a '.' or an exponent; "12" would read back as an integer (still a number).
+  if (out.find_first_of(".eEn") == std::string::npos) out += ".0";
+  return out;
+}
+
 }  // namespace
 
 std::span<const PlantField> plant_fields() { return kFields; }
@@ -104,7 +200,8 @@ std::optional<std::string> check_plant_value(const PlantField& field, double val
   return std::nullopt;
 }
 
-std::optional<std::string> read_plant_file(const std::string& path, host::PlantParams& plant) {
+std::optional<std::string> read_plant_file(const std::string& path, host::PlantParams& plant,
+                                           std::optional<IdentifiedModel>* identified) {
   std::string text;
   if (auto bad = read_text(path, text)) return bad;
   toml::table doc;
@@ -115,11 +212,19 @@ std::optional<std::string> read_plant_file(const std::string& path, host::PlantP
     if (e.source().begin.line > 0) what = describe(e.source()) + ": " + what;
     return what;
   }
-  // Only the [plant] table: anything else is more likely a typo than something to ignore.
+  // Only the [plant] table and the identification's: anything else is more likely a typo than
+  // something to ignore.
   for (const auto& [name, node] : doc) {
-    if (name.str() != "plant")
+    if (name.str() != "plant" && name.str() != "identified")
       return describe(node.source()) + ": unknown top-level key '" + std::string(name.str()) +
-             "' (expected only a [plant] table)";
+             "' (expected a [plant] table and optionally an [identified] table)";
+  }
+  std::optional<IdentifiedModel> model;
+  if (doc.contains("identified")) {
+    const toml::table* table = doc["identified"].as_table();
+    if (table == nullptr) return "'identified' must be a table ([identified])";
+    model.emplace();
+    if (auto bad = read_identified(*table, *model)) return bad;
   }
   const toml::table* table = doc["plant"].as_table();
   if (table == nullptr) {
@@ -147,7 +252,31 @@ std::optional<std::string> read_plant_file(const std::string& path, host::PlantP
     read.*(field->member) = value;
   }
   plant = read;
+  if (identified != nullptr) *identified = model;
   return std::nullopt;
+}
+
+std::string plant_file_text(const host::PlantParams& plant, const IdentifiedModel* identified,
+                            const std::string& comment) {
+  std::string out;
+  std::size_t begin = 0;
+  while (begin < comment.size()) {
+    const std::size_t nl = comment.find('\n', begin);
+    const std::string line = comment.substr(begin, nl == std::string::npos ? nl : nl - begin);
+    out += line.empty() ? "#\n" : "# " + line + "\n";
+    if (nl == std::string::npos) break;
+    begin = nl + 1;
+  }
+  out += "[plant]\n";
+  for (const PlantField& f : kFields) out += std::string(f.key) + " = " + exact(plant.*(f.member)) + "\n";
+  if (identified != nullptr) {
+    out += "\n[identified]\n";
+    out += "source_csv = " + toml_string(identified->source_csv) + "\n";
+    out += "method = " + toml_string(identified->method) + "\n";
+    for (const IdentifiedField& f : kIdentifiedFields)
+      out += std::string(f.key) + " = " + exact(identified->*(f.member)) + "\n";
+  }
+  return out;
 }
 
 }  // namespace ldm::sim::cli

@@ -1,5 +1,6 @@
 // The plant parameters ldm-sim can set, by TOML file key and by flag, with their checks; and the
-// reader of the TOML plant file ([plant] table, keys named like the flags, unknown keys rejected).
+// reader of the TOML plant file ([plant] table, keys named like the flags, unknown keys rejected;
+// an optional [identified] table, as `ldm-sim identify --out` writes it) and its writer.
 #pragma once
 
 #include <optional>
@@ -28,10 +29,38 @@ std::span<const PlantField> plant_fields();
 // "must be > 0 kg (got -1)" when value is outside the field's bound, else nothing.
 std::optional<std::string> check_plant_value(const PlantField& field, double value);
 
-// Reads the [plant] table of a TOML file over `plant` (keys it does not give keep their value).
-// Returns a one-line message naming the problem (unreadable, empty or malformed file; a directory,
-// a device or over 1 MiB; unknown table or key; a value that is not a number or is out of
-// range), or nothing on success. Pipes are read like files.
-std::optional<std::string> read_plant_file(const std::string& path, host::PlantParams& plant);
+// The [identified] table `ldm-sim identify --out` writes next to [plant]: the model identified
+// from a recording (the [plant] table realises it) with its uncertainty, for the planners that
+// take it into account. The std_error keys and the first six values are required; the others
+// are 0 (source_csv and method empty) when the file does not give them.
+struct IdentifiedModel {
+  std::string source_csv;  // the recording's file name
+  std::string method;
+  double omega_rad_s = 0.0, omega_rad_s_stderr = 0.0;
+  double zeta = 0.0, zeta_stderr = 0.0;
+  double gain_m_per_duty = 0.0, gain_m_per_duty_stderr = 0.0;
+  double offset_m = 0.0, offset_m_stderr = 0.0;
+  double correlation_omega_zeta = 0.0, correlation_omega_gain = 0.0, correlation_zeta_gain = 0.0;
+  double t_quantile = 0.0;  // the intervals are value -+ t_quantile x stderr (~95 %)
+  double rms_residual_m = 0.0;
+  double residual_lag1 = 0.0;
+  double samples = 0.0;
+  double sample_interval_s = 0.0;
+};
+
+// Reads the [plant] table of a TOML file over `plant` (keys it does not give keep their value),
+// and its [identified] table, if any, into `identified` (when given; else the table is checked
+// and dropped). Returns a one-line message naming the problem (unreadable, empty or malformed
+// file; a directory, a device or over 1 MiB; unknown table or key; a value that is not a number
+// or is out of range; a required [identified] key missing), or nothing on success. Pipes are
+// read like files.
+std::optional<std::string> read_plant_file(const std::string& path, host::PlantParams& plant,
+                                           std::optional<IdentifiedModel>* identified = nullptr);
+
+// The text of a plant file: `comment` (each line prefixed "# "), every [plant] key of `plant`
+// (so nothing falls back to the default plant when read), and the [identified] table when given.
+// Numbers are written with 17 significant digits: read back they are the same doubles.
+std::string plant_file_text(const host::PlantParams& plant, const IdentifiedModel* identified,
+                            const std::string& comment);
 
 }  // namespace ldm::sim::cli

@@ -1,0 +1,629 @@
+// Output-error identification of omega, zeta, gain (and the sensor's offset) on the exact
+// zero-order-hold model: the checks of the recording, the discrete model and its derivatives,
+// the starts (ARX fits, a grid) and Levenberg-Marquardt, the standard errors.
+#include "ldm/identify/identify.hpp"
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <complex>
+#include <cstdio>
+#include <limits>
+#include <numeric>
+#include <optional>
+#include <utility>
+
+namespace ldm::identify {
+namespace {
+
+std::string fmt(double value) {
+  char text[32];
+  std::snprintf(text, sizeof text, "%.10g", value);
+  return text;
+}
+
+// "sample 12" or, read from a CSV, "line 14".
+std::string where(const Recording& r, std::size_t k) {
+  if (r.first_line > 0) return "line " + std::to_string(r.first_line + k);
+  return "sample " + std::to_string(k);
+}
+
+// "" for 1, "2nd ", "4th ", "32nd ", ...: the decimation of an ARX start, for its name.
+std::string ordinal(std::size_t n) {
+  if (n == 1) return "";
+  const std::size_t tens = n % 100, ones = n % 10;
+  const char* suffix = tens >= 11 && tens <= 13 ? "th"
+                       : ones == 1              ? "st"
+                       : ones == 2              ? "nd"
+                       : ones == 3              ? "rd"
+                                                : "th";
+  return std::to_string(n) + suffix + " ";
+}
+
+template <std::size_t N>
+using Mat = std::array<std::array<double, N>, N>;
+
+template <std::size_t N>
+Mat<N> mul(const Mat<N>& p, const Mat<N>& q) {
+  Mat<N> r{};
+  for (std::size_t i = 0; i < N; ++i)
+    for (std::size_t k = 0; k < N; ++k) {
+      if (p[i][k] == 0.0) continue;
+      for (std::size_t j = 0; j < N; ++j) r[i][j] += p[i][k] * q[k][j];
+    }
+  return r;
+}
+
+// exp(m) by scaling and squaring: m / 2^s has norm <= 1/4, where 20 Taylor terms leave an error
+// far below double's rounding.
+template <std::size_t N>
+Mat<N> expm(Mat<N> m) {
+  double norm = 0.0;
+  for (const auto& row : m) {
+    double sum = 0.0;
+    for (double e : row) sum += std::fabs(e);
+    norm = std::max(norm, sum);
+  }
+  int s = 0;
+  while (norm > 0.25 && s < 200) {
+    norm /= 2.0;
+    ++s;
+  }
+  const double scale = std::ldexp(1.0, -s);
+  for (auto& row : m)
+    for (double& e : row) e *= scale;
+  Mat<N> sum{};
+  for (std::size_t i = 0; i < N; ++i) sum[i][i] = 1.0;
+  Mat<N> term = sum;
+  for (int n = 1; n <= 20; ++n) {
+    term = mul(term, m);
+    for (auto& row : term)
+      for (double& e : row) e /= n;
+    for (std::size_t i = 0; i < N; ++i)
+      for (std::size_t j = 0; j < N; ++j) sum[i][j] += term[i][j];
+  }
+  for (int i = 0; i < s; ++i) sum = mul(sum, sum);
+  return sum;
+}
+
+// One sample interval of the model: s_{k+1} = A s_k + b u_k for the state s = (x, v) (x without
+// the offset).
+struct Step {
+  double a00 = 0, a01 = 0, a10 = 0, a11 = 0, b0 = 0, b1 = 0;
+};
+
+// The augmented generator h [[A, B], [0, 0]] of the model, A = [[0, 1], [-w^2, -2 zeta w]],
+// B = (0, w^2 g): its exponential is the interval's [[Ad, Bd], [0, 1]].
+Mat<3> generator(double w, double zeta, double g, double h) {
+  return Mat<3>{{{0.0, h, 0.0}, {-w * w * h, -2.0 * zeta * w * h, w * w * g * h}, {0.0, 0.0, 0.0}}};
+}
+
+Step step_of(const Mat<3>& e) { return Step{e[0][0], e[0][1], e[1][0], e[1][1], e[0][2], e[1][2]}; }
+
+Step discretise(double w, double zeta, double g, double h) { return step_of(expm(generator(w, zeta, g, h))); }
+
+// The interval and its derivatives in omega, zeta and gain: the derivative of exp(M) along dM is
+// the upper right block of exp([[M, dM], [0, M]]) (Van Loan).
+struct StepWithDerivatives {
+  Step step;
+  std::array<Step, 3> d;  // d/d omega, d/d zeta, d/d gain
+};
+
+StepWithDerivatives discretise_with_derivatives(double w, double zeta, double g, double h) {
+  const Mat<3> m = generator(w, zeta, g, h);
+  const std::array<Mat<3>, 3> dm{
+      Mat<3>{{{0, 0, 0}, {-2.0 * w * h, -2.0 * zeta * h, 2.0 * w * g * h}, {0, 0, 0}}},
+      Mat<3>{{{0, 0, 0}, {0, -2.0 * w * h, 0}, {0, 0, 0}}},
+      Mat<3>{{{0, 0, 0}, {0, 0, w * w * h}, {0, 0, 0}}},
+  };
+  StepWithDerivatives out;
+  out.step = step_of(expm(m));
+  for (std::size_t p = 0; p < 3; ++p) {
+    Mat<6> big{};
+    for (std::size_t i = 0; i < 3; ++i)
+      for (std::size_t j = 0; j < 3; ++j) {
+        big[i][j] = m[i][j];
+        big[i + 3][j + 3] = m[i][j];
+        big[i][j + 3] = dm[p][i][j];
+      }
+    const Mat<6> e = expm(big);
+    Mat<3> de{};
+    for (std::size_t i = 0; i < 3; ++i)
+      for (std::size_t j = 0; j < 3; ++j) de[i][j] = e[i][j + 3];
+    out.d[p] = step_of(de);
+  }
+  return out;
+}
+
+using Vec4 = std::array<double, kParameters>;
+using Mat4 = Mat<kParameters>;
+
+// The recording as the fit uses it: n samples h apart, u[k] over interval k.
+struct Data {
+  const std::vector<double>& x;
+  const std::vector<double>& u;
+  double u_before;
+  double h;
+  std::size_t n;
+  double x_mean;  // for sums of squares without cancellation
+};
+
+// The residual sum of squares at theta = (omega, zeta, gain, offset), and with `jacobian` the
+// normal equations J^T J and J^T r of the model's prediction (r = x - prediction). Residuals
+// into `residuals` when given. NaN when the response is not finite.
+struct Evaluation {
+  double rss = 0.0;
+  Mat4 jtj{};
+  Vec4 jtr{};
+};
+
+Evaluation evaluate(const Data& d, const Vec4& theta, bool jacobian,
+                    std::vector<double>* residuals = nullptr) {
+  Evaluation ev;
+  const double w = theta[omega], z = theta[zeta], g = theta[gain], off = theta[offset];
+  StepWithDerivatives sd;
+  if (jacobian) {
+    sd = discretise_with_derivatives(w, z, g, d.h);
+  } else {
+    sd.step = discretise(w, z, g, d.h);
+  }
+  const Step& st = sd.step;
+  double x = g * d.u_before, v = 0.0;
+  // Sensitivities of (x, v) to omega, zeta and gain; the offset's is 1 on the prediction.
+  std::array<double, 3> sx{0.0, 0.0, d.u_before}, sv{0.0, 0.0, 0.0};
+  if (residuals) residuals->resize(d.n);
+  for (std::size_t k = 0; k < d.n; ++k) {
+    const double r = d.x[k] - (off + x);
+    ev.rss += r * r;
+    if (residuals) (*residuals)[k] = r;
+    if (jacobian) {
+      const Vec4 j{sx[0], sx[1], sx[2], 1.0};
+      for (std::size_t a = 0; a < kParameters; ++a) {
+        ev.jtr[a] += j[a] * r;
+        for (std::size_t b = a; b < kParameters; ++b) ev.jtj[a][b] += j[a] * j[b];
+      }
+    }
+    if (k + 1 == d.n) break;
+    const double u = d.u[k];
+    if (jacobian) {
+      for (std::size_t p = 0; p < 3; ++p) {
+        const Step& dp = sd.d[p];
+        const double nx = st.a00 * sx[p] + st.a01 * sv[p] + dp.a00 * x + dp.a01 * v + dp.b0 * u;
+        const double nv = st.a10 * sx[p] + st.a11 * sv[p] + dp.a10 * x + dp.a11 * v + dp.b1 * u;
+        sx[p] = nx;
+        sv[p] = nv;
+      }
+    }
+    const double nx = st.a00 * x + st.a01 * v + st.b0 * u;
+    const double nv = st.a10 * x + st.a11 * v + st.b1 * u;
+    x = nx;
+    v = nv;
+  }
+  for (std::size_t a = 0; a < kParameters; ++a)
+    for (std::size_t b = 0; b < a; ++b) ev.jtj[a][b] = ev.jtj[b][a];
+  if (!std::isfinite(ev.rss)) ev.rss = std::numeric_limits<double>::quiet_NaN();
+  return ev;
+}
+
+// Solves the symmetric positive definite system a x = b in place by Cholesky; false when a is
+// not positive definite (to rounding).
+template <std::size_t N>
+bool cholesky_solve(Mat<N> a, std::array<double, N>& b) {
+  for (std::size_t j = 0; j < N; ++j) {
+    double diag = a[j][j];
+    for (std::size_t k = 0; k < j; ++k) diag -= a[j][k] * a[j][k];
+    if (!(diag > 0.0) || !std::isfinite(diag)) return false;
+    a[j][j] = std::sqrt(diag);
+    for (std::size_t i = j + 1; i < N; ++i) {
+      double s = a[i][j];
+      for (std::size_t k = 0; k < j; ++k) s -= a[i][k] * a[j][k];
+      a[i][j] = s / a[j][j];
+    }
+  }
+  for (std::size_t i = 0; i < N; ++i) {
+    double s = b[i];
+    for (std::size_t k = 0; k < i; ++k) s -= a[i][k] * b[k];
+    b[i] = s / a[i][i];
+  }
+  for (std::size_t i = N; i-- > 0;) {
+    double s = b[i];
+    for (std::size_t k = i + 1; k < N; ++k) s -= a[k][i] * b[k];
+    b[i] = s / a[i][i];
+  }
+  return true;
+}
+
+// Normal equations of a linear least-squares problem, accumulated row by row.
+template <std::size_t N>
+struct NormalEquations {
+  Mat<N> a{};
+  std::array<double, N> b{};
+  void add(const std::array<double, N>& row, double y) {
+    for (std::size_t i = 0; i < N; ++i) {
+      b[i] += row[i] * y;
+      for (std::size_t j = i; j < N; ++j) a[i][j] += row[i] * row[j];
+    }
+  }
+  // The coefficients, the columns scaled to unit norm for the conditioning; false when they are
+  // (numerically) dependent.
+  bool solve(std::array<double, N>& out) const {
+    std::array<double, N> scale{};
+    for (std::size_t i = 0; i < N; ++i) {
+      scale[i] = std::sqrt(a[i][i]);
+      if (!(scale[i] > 0.0) || !std::isfinite(scale[i])) return false;
+    }
+    Mat<N> s{};
+    std::array<double, N> rhs{};
+    for (std::size_t i = 0; i < N; ++i) {
+      rhs[i] = b[i] / scale[i];
+      for (std::size_t j = 0; j < N; ++j) s[i][j] = (i <= j ? a[i][j] : a[j][i]) / (scale[i] * scale[j]);
+      // Refuse what is singular to about 1e-12 of the largest direction.
+      s[i][i] *= 1.0 + 1e-13;
+    }
+    if (!cholesky_solve(s, rhs)) return false;
+    for (std::size_t i = 0; i < N; ++i) out[i] = rhs[i] / scale[i];
+    return true;
+  }
+};
+
+// For a given (omega, zeta), the gain and offset that fit best (the model is linear in both)
+// and the residual they leave. Nothing when the response is not finite or does not determine
+// them.
+struct Concentrated {
+  Vec4 theta{};
+  double rss = 0.0;
+};
+
+std::optional<Concentrated> concentrate(const Data& d, double w, double z) {
+  // The unit-gain response y (at rest at u_before, no offset): x ~ g y + offset.
+  const Step st = discretise(w, z, 1.0, d.h);
+  NormalEquations<2> ne;
+  double y = d.u_before, v = 0.0, xx = 0.0;
+  for (std::size_t k = 0; k < d.n; ++k) {
+    const double x = d.x[k] - d.x_mean;
+    ne.add({y, 1.0}, x);
+    xx += x * x;
+    if (k + 1 == d.n) break;
+    const double ny = st.a00 * y + st.a01 * v + st.b0 * d.u[k];
+    v = st.a10 * y + st.a11 * v + st.b1 * d.u[k];
+    y = ny;
+  }
+  std::array<double, 2> c{};
+  if (!std::isfinite(y) || !std::isfinite(v) || !ne.solve(c)) return std::nullopt;
+  Concentrated out;
+  out.theta = Vec4{w, z, c[0], c[1] + d.x_mean};
+  // The residual of the best fit: |x|^2 - c . b for the least-squares solution (x about its mean;
+  // the refinement sums the residuals themselves).
+  out.rss = std::max(0.0, xx - c[0] * ne.b[0] - c[1] * ne.b[1]);
+  if (!std::isfinite(out.rss)) return std::nullopt;
+  return out;
+}
+
+// The ARX fit x[j+1] = a1 x[j] + a2 x[j-1] + b1 u[j] + b2 u[j-1] + c on every `dec`-th sample
+// (u the mean duty over each coarse interval): omega and zeta from its discrete poles.
+std::optional<std::pair<double, double>> arx(const Data& d, std::size_t dec) {
+  const std::size_t m = d.n / dec;  // coarse samples x[0], x[dec], ...
+  if (m < 8) return std::nullopt;
+  const auto coarse_u = [&](std::size_t j) {
+    double s = 0.0;
+    for (std::size_t i = 0; i < dec; ++i) s += d.u[j * dec + i];
+    return s / static_cast<double>(dec);
+  };
+  NormalEquations<5> ne;
+  double u_prev = coarse_u(0);
+  for (std::size_t j = 1; j + 1 < m; ++j) {
+    const double u = coarse_u(j);
+    ne.add({d.x[j * dec], d.x[(j - 1) * dec], u, u_prev, 1.0}, d.x[(j + 1) * dec]);
+    u_prev = u;
+  }
+  std::array<double, 5> c{};
+  if (!ne.solve(c)) return std::nullopt;
+  // Poles: z^2 - a1 z - a2 = 0, mapped through s = ln(z) / H.
+  const double hc = d.h * static_cast<double>(dec);
+  const double a1 = c[0], a2 = c[1];
+  const double disc = a1 * a1 + 4.0 * a2;
+  double w = 0.0, zeta = 0.0;
+  if (disc < 0.0) {
+    const std::complex<double> pole{a1 / 2.0, std::sqrt(-disc) / 2.0};
+    const std::complex<double> s = std::log(pole) / hc;
+    w = std::abs(s);
+    zeta = -s.real() / w;
+  } else {
+    const double z1 = (a1 + std::sqrt(disc)) / 2.0, z2 = (a1 - std::sqrt(disc)) / 2.0;
+    if (!(z1 > 0.0 && z1 < 1.0 && z2 > 0.0 && z2 < 1.0)) return std::nullopt;
+    const double s1 = std::log(z1) / hc, s2 = std::log(z2) / hc;
+    w = std::sqrt(s1 * s2);
+    zeta = -(s1 + s2) / (2.0 * w);
+  }
+  if (!std::isfinite(w) || !std::isfinite(zeta) || !(w > 0.0) || !(zeta > 0.0)) return std::nullopt;
+  return std::pair{w, zeta};
+}
+
+struct Refined {
+  Vec4 theta{};
+  Evaluation ev;
+  int iterations = 0;
+  bool converged = false;
+  std::string why;  // when not converged
+};
+
+// Levenberg-Marquardt from theta, the damping scaled by diag(J^T J) (Marquardt), so the steps
+// do not depend on the parameters' units. Converged when an accepted step moves the prediction
+// by at most 1e-4 of the noise (|J dtheta|^2 <= 1e-8 s^2), or when no step, however short,
+// lowers the residual any more (a minimum to rounding).
+Refined refine(const Data& d, Vec4 theta, const Options& options) {
+  Refined out;
+  const double max_w = 3.0 / d.h;  // beyond this the sampled response aliases
+  Evaluation ev = evaluate(d, theta, true);
+  if (!std::isfinite(ev.rss)) {
+    out.why = "the start's response is not finite";
+    return out;
+  }
+  double lambda = 1e-3;
+  const double dof = static_cast<double>(d.n - kParameters);
+  for (int it = 1; it <= options.max_iterations; ++it) {
+    out.iterations = it;
+    Vec4 scale{};
+    for (std::size_t i = 0; i < kParameters; ++i) scale[i] = std::sqrt(std::max(ev.jtj[i][i], 1e-300));
+    bool accepted = false;
+    while (!accepted) {
+      Mat4 a{};
+      Vec4 b{};
+      for (std::size_t i = 0; i < kParameters; ++i) {
+        b[i] = ev.jtr[i] / scale[i];
+        for (std::size_t j = 0; j < kParameters; ++j) a[i][j] = ev.jtj[i][j] / (scale[i] * scale[j]);
+        a[i][i] += lambda;
+      }
+      Vec4 step = b;
+      Vec4 next = theta;
+      bool usable = cholesky_solve(a, step);
+      double moved = 0.0;  // |J dtheta|^2 in the scaled coordinates, to first order
+      if (usable) {
+        for (std::size_t i = 0; i < kParameters; ++i) {
+          next[i] += step[i] / scale[i];
+          for (std::size_t j = 0; j < kParameters; ++j)
+            moved += step[i] * (a[i][j] - (i == j ? lambda : 0.0)) * step[j];
+        }
+        usable = next[omega] > 0.0 && next[omega] < max_w && std::isfinite(next[zeta]) && next[zeta] > -1.0 &&
+                 next[zeta] < 100.0;
+      }
+      const double rss = usable ? evaluate(d, next, false).rss : std::numeric_limits<double>::quiet_NaN();
+      if (std::isfinite(rss) && rss <= ev.rss) {
+        const bool small = moved <= 1e-8 * ev.rss / dof || rss == ev.rss;
+        theta = next;
+        ev = evaluate(d, theta, true);
+        lambda = std::max(lambda / 10.0, 1e-12);
+        accepted = true;
+        if (small) {
+          out.converged = true;
+          out.theta = theta;
+          out.ev = ev;
+          return out;
+        }
+      } else {
+        lambda *= 10.0;
+        if (lambda > 1e12) {
+          // No step lowers the residual: a minimum to the rounding of the sums.
+          out.converged = true;
+          out.theta = theta;
+          out.ev = ev;
+          return out;
+        }
+      }
+    }
+  }
+  out.theta = theta;
+  out.ev = ev;
+  out.why = "no convergence in " + std::to_string(options.max_iterations) + " Levenberg-Marquardt iterations";
+  return out;
+}
+
+}  // namespace
+
+double t975(double dof) {
+  // Cornish-Fisher expansion about the normal quantile (Abramowitz & Stegun 26.7.5): within 1e-5
+  // of the exact quantile for dof >= 10 (the fit has dof >= 46).
+  const double z = 1.959963984540054;
+  const double z2 = z * z;
+  const double g1 = (z2 + 1.0) * z / 4.0;
+  const double g2 = ((5.0 * z2 + 16.0) * z2 + 3.0) * z / 96.0;
+  const double g3 = (((3.0 * z2 + 19.0) * z2 + 17.0) * z2 - 15.0) * z / 384.0;
+  const double g4 = ((((79.0 * z2 + 776.0) * z2 + 1482.0) * z2 - 1920.0) * z2 - 945.0) * z / 92160.0;
+  const double v = dof;
+  return z + g1 / v + g2 / (v * v) + g3 / (v * v * v) + g4 / (v * v * v * v);
+}
+
+std::vector<double> simulate(double omega_rad_s, double zeta_, double gain_m_per_duty, double offset_m,
+                             double h_s, double duty_before, const std::vector<double>& duty, std::size_t n) {
+  std::vector<double> out(n);
+  const Step st = discretise(omega_rad_s, zeta_, gain_m_per_duty, h_s);
+  double x = gain_m_per_duty * duty_before, v = 0.0;
+  for (std::size_t k = 0; k < n; ++k) {
+    out[k] = offset_m + x;
+    if (k + 1 == n) break;
+    const double u = duty[k];
+    const double nx = st.a00 * x + st.a01 * v + st.b0 * u;
+    v = st.a10 * x + st.a11 * v + st.b1 * u;
+    x = nx;
+  }
+  return out;
+}
+
+std::string check(const Recording& r, const Options& options) {
+  const std::size_t n = r.t_s.size();
+  if (r.x_m.size() != n || r.duty.size() != n)
+    return "t_s, duty and x_m differ in length (" + std::to_string(n) + ", " + std::to_string(r.duty.size()) +
+           ", " + std::to_string(r.x_m.size()) + ")";
+  if (!std::isfinite(r.duty_before)) return "the duty before the recording is not a finite number";
+  for (std::size_t k = 0; k < n; ++k) {
+    if (!std::isfinite(r.t_s[k])) return where(r, k) + ": t_s is not a finite number";
+    if (!std::isfinite(r.x_m[k])) return where(r, k) + ": x_m is not a finite number";
+    if (!std::isfinite(r.duty[k])) return where(r, k) + ": duty is not a finite number";
+  }
+  for (std::size_t k = 1; k < n; ++k) {
+    if (!(r.t_s[k] > r.t_s[k - 1]))
+      return where(r, k) + ": t_s " + fmt(r.t_s[k]) + " is not after the previous sample's " +
+             fmt(r.t_s[k - 1]) + " (time must increase)";
+  }
+  // The fit needs more samples than parameters for its noise estimate, whatever the options say.
+  const std::size_t min_samples = std::max(options.min_samples, kParameters + 2);
+  if (n < min_samples)
+    return std::to_string(n) + (n == 1 ? " sample" : " samples") + ", at least " +
+           std::to_string(min_samples) + " needed";
+  const double h = (r.t_s[n - 1] - r.t_s[0]) / static_cast<double>(n - 1);
+  const double tolerance = options.time_tolerance * std::max(std::fabs(r.t_s[0]), std::fabs(r.t_s[n - 1]));
+  for (std::size_t k = 1; k + 1 < n; ++k) {
+    const double grid = r.t_s[0] + static_cast<double>(k) * h;
+    if (std::fabs(r.t_s[k] - grid) > tolerance)
+      return where(r, k) + ": t_s " + fmt(r.t_s[k]) + " is off the uniform grid of " + fmt(h) + " s by " +
+             fmt(r.t_s[k] - grid) + " s (samples must be uniformly spaced, to " +
+             fmt(options.time_tolerance) + " of the time scale)";
+  }
+  // The duties that act on the recording: the one before it and those of every interval.
+  bool varies = false;
+  for (std::size_t k = 0; k + 1 < n; ++k) varies = varies || r.duty[k] != r.duty_before;
+  if (!varies)
+    return "the duty is constant (" + fmt(r.duty_before) +
+           ") over the recording: no excitation to identify the model from";
+  return {};
+}
+
+Result identify(const Recording& recording, const Options& options) {
+  Result result;
+  if (std::string bad = check(recording, options); !bad.empty()) {
+    result.failure = Failure::bad_input;
+    result.error = bad;
+    return result;
+  }
+  const std::size_t n = recording.t_s.size();
+  const double h = (recording.t_s[n - 1] - recording.t_s[0]) / static_cast<double>(n - 1);
+  const double x_mean =
+      std::accumulate(recording.x_m.begin(), recording.x_m.end(), 0.0) / static_cast<double>(n);
+  const Data d{recording.x_m, recording.duty, recording.duty_before, h, n, x_mean};
+  const auto fail = [&](std::string why) {
+    result.failure = Failure::no_fit;
+    result.error = std::move(why);
+    return result;
+  };
+
+  // The starts: ARX on every 1st, 2nd, 4th, ... sample (the fewer the samples per period, the
+  // less the sensor noise biases its poles), then a grid over the firmware's range.
+  struct Start {
+    Concentrated c;
+    std::string name;
+    std::size_t decimation = 0;
+  };
+  std::vector<Start> starts;
+  const double max_w = 3.0 / h;
+  for (std::size_t dec = 1; n / dec >= 50; dec *= 2) {
+    const auto poles = arx(d, dec);
+    if (!poles || !(poles->first < max_w) || poles->second > 10.0) continue;
+    if (const auto c = concentrate(d, poles->first, poles->second)) {
+      starts.push_back({*c, "ARX on every " + ordinal(dec) + "sample", dec});
+    }
+  }
+  const auto best_arx = std::min_element(starts.begin(), starts.end(),
+                                         [](const Start& a, const Start& b) { return a.c.rss < b.c.rss; });
+  if (best_arx != starts.end()) {
+    result.fit.arx_omega_rad_s = best_arx->c.theta[omega];
+    result.fit.arx_zeta = best_arx->c.theta[zeta];
+    result.fit.arx_decimation = best_arx->decimation;
+  }
+  constexpr int kGridOmegas = 31;
+  const double w_lo = options.omega_min_rad_s, w_hi = std::min(options.omega_max_rad_s, max_w / 2.0);
+  for (int i = 0; i < kGridOmegas && w_hi > w_lo; ++i) {
+    const double w = w_lo * std::pow(w_hi / w_lo, i / (kGridOmegas - 1.0));
+    for (const double z : {0.02, 0.1, 0.3, 0.6, 1.0, 1.4}) {
+      if (const auto c = concentrate(d, w, z)) starts.push_back({*c, "grid", 0});
+    }
+  }
+  if (starts.empty()) return fail("no start for the fit: the response does not determine a gain");
+  std::stable_sort(starts.begin(), starts.end(),
+                   [](const Start& a, const Start& b) { return a.c.rss < b.c.rss; });
+
+  // Refine the best three distinct starts; the lowest residual wins.
+  std::vector<const Start*> chosen;
+  for (const Start& s : starts) {
+    const bool near = std::any_of(chosen.begin(), chosen.end(), [&](const Start* c) {
+      return std::fabs(c->c.theta[omega] / s.c.theta[omega] - 1.0) < 0.05 &&
+             std::fabs(c->c.theta[zeta] - s.c.theta[zeta]) < 0.05;
+    });
+    if (!near) chosen.push_back(&s);
+    if (chosen.size() == 3) break;
+  }
+  std::optional<Refined> best;
+  std::string best_start, why_not;
+  for (const Start* s : chosen) {
+    Refined r = refine(d, s->c.theta, options);
+    if (!r.converged) {
+      if (why_not.empty()) why_not = r.why;
+      continue;
+    }
+    if (!best || r.ev.rss < best->ev.rss) {
+      best = r;
+      best_start = s->name;
+    }
+  }
+  if (!best) return fail("the fit did not converge: " + why_not);
+
+  // The standard errors: cov = s^2 (J^T J)^-1, inverted in the scaled coordinates.
+  const double dof = static_cast<double>(n - kParameters);
+  const double s2 = best->ev.rss / dof;
+  Vec4 scale{};
+  for (std::size_t i = 0; i < kParameters; ++i) scale[i] = std::sqrt(best->ev.jtj[i][i]);
+  Mat4 a{};
+  for (std::size_t i = 0; i < kParameters; ++i)
+    for (std::size_t j = 0; j < kParameters; ++j) a[i][j] = best->ev.jtj[i][j] / (scale[i] * scale[j]);
+  Mat4 inverse{};
+  for (std::size_t c = 0; c < kParameters; ++c) {
+    Vec4 e{};
+    e[c] = 1.0;
+    if (!(scale[c] > 0.0) || !cholesky_solve(a, e))
+      return fail("the recording does not determine the parameters (J^T J is singular at the fit)");
+    for (std::size_t i = 0; i < kParameters; ++i) inverse[i][c] = e[i] / (scale[i] * scale[c]);
+  }
+  Fit& fit = result.fit;
+  fit.samples = n;
+  fit.sample_interval_s = h;
+  fit.t_quantile = t975(dof);
+  fit.iterations = best->iterations;
+  fit.start = best_start;
+  Estimate* estimates[kParameters] = {&fit.omega_rad_s, &fit.zeta, &fit.gain_m_per_duty, &fit.offset_m};
+  for (std::size_t i = 0; i < kParameters; ++i) {
+    Estimate& e = *estimates[i];
+    e.value = best->theta[i];
+    e.std_error = std::sqrt(std::max(0.0, s2 * inverse[i][i]));
+    e.low = e.value - fit.t_quantile * e.std_error;
+    e.high = e.value + fit.t_quantile * e.std_error;
+    for (std::size_t j = 0; j < kParameters; ++j)
+      fit.correlation[i][j] = inverse[i][j] / std::sqrt(inverse[i][i] * inverse[j][j]);
+  }
+  std::vector<double> residuals;
+  evaluate(d, best->theta, false, &residuals);
+  double lag = 0.0, sum2 = 0.0;
+  for (std::size_t k = 0; k < n; ++k) {
+    sum2 += residuals[k] * residuals[k];
+    if (k + 1 < n) lag += residuals[k] * residuals[k + 1];
+  }
+  fit.residual_lag1 = sum2 > 0.0 ? lag / sum2 : 0.0;
+  fit.rms_residual_m = std::sqrt(best->ev.rss / static_cast<double>(n));
+  fit.sigma_m = std::sqrt(s2);
+  double spread = 0.0;
+  for (double x : recording.x_m) spread += (x - x_mean) * (x - x_mean);
+  fit.fit_pct = spread > 0.0 ? 100.0 * (1.0 - std::sqrt(best->ev.rss / spread)) : 0.0;
+
+  // The firmware's range, and a gain the drive can use.
+  const double w = fit.omega_rad_s.value, z = fit.zeta.value, g = fit.gain_m_per_duty.value;
+  if (!(w >= options.omega_min_rad_s && w <= options.omega_max_rad_s))
+    return fail("the fit's natural frequency " + fmt(w) + " rad/s is outside the firmware's " +
+                fmt(options.omega_min_rad_s) + ".." + fmt(options.omega_max_rad_s) + " rad/s");
+  if (!(z >= options.zeta_min && z <= options.zeta_max))
+    return fail("the fit's damping ratio " + fmt(z) + " is outside the firmware's " + fmt(options.zeta_min) +
+                ".." + fmt(options.zeta_max));
+  if (!(g > 0.0))
+    return fail("the fit's gain " + fmt(g) +
+                " m per duty is not positive: the sensor's axis is opposite to the drive's (negate x_m)");
+  return result;
+}
+
+}  // namespace ldm::identify

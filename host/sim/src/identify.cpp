@@ -1,0 +1,257 @@
+// `ldm-sim identify`: reads the recording, runs host/identify's fit, checks the result against
+// the firmware's calibration range, prints it and writes the plant file.
+#include "identify.hpp"
+
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cerrno>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <iostream>
+#include <nlohmann/json.hpp>
+#include <string>
+
+#include "ldm/host/plant.hpp"
+#include "ldm/identify/identify.hpp"
+#include "ldm/sim/runner.hpp"
+#include "plant_file.hpp"
+
+namespace ldm::sim::cli {
+namespace {
+
+std::string format(const char* pattern, double value) {
+  char text[512];
+  std::snprintf(text, sizeof text, pattern, value);
+  return text;
+}
+
+// The whole file, or why it cannot be read. Pipes are read like files; directories and devices
+// are refused by name.
+std::string read_file(const std::string& path, std::string& text) {
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC | O_NOCTTY);
+  if (fd < 0) return std::string("cannot open: ") + std::strerror(errno);
+  struct Closer {
+    int fd;
+    ~Closer() { ::close(fd); }
+  } closer{fd};
+  struct stat info {};
+  if (::fstat(fd, &info) != 0) return std::string("cannot read: ") + std::strerror(errno);
+  if (S_ISDIR(info.st_mode)) return "is a directory, not a CSV file";
+  if (S_ISCHR(info.st_mode) || S_ISBLK(info.st_mode)) return "is a device, not a CSV file";
+  if (S_ISSOCK(info.st_mode)) return "is a socket, not a CSV file";
+  text.clear();
+  char buffer[1 << 16];
+  for (;;) {
+    const ssize_t n = ::read(fd, buffer, sizeof buffer);
+    if (n < 0) {
+      if (errno == EINTR) continue;
+      return std::string("cannot read: ") + std::strerror(errno);
+    }
+    if (n == 0) break;
+    text.append(buffer, static_cast<std::size_t>(n));
+  }
+  if (text.find('\0') != std::string::npos) return "contains NUL bytes, not a CSV text file";
+  return {};
+}
+
+// Writes `text` to `path` through a temporary file next to it, renamed over it: a failed write
+// leaves no partial plant file. The reason on failure.
+std::string write_file(const std::filesystem::path& path, const std::string& text) {
+  const std::filesystem::path tmp = path.string() + ".tmp";
+  std::FILE* file = std::fopen(tmp.c_str(), "w");
+  if (file == nullptr) return "cannot write " + path.string() + ": " + std::strerror(errno);
+  const bool written = std::fwrite(text.data(), 1, text.size(), file) == text.size();
+  const int saved = errno;
+  const bool closed = std::fclose(file) == 0;
+  if (!written || !closed) {
+    const int err = !written ? saved : errno;
+    std::remove(tmp.c_str());
+    return "cannot write " + path.string() + ": " + std::strerror(err);
+  }
+  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
+    const int err = errno;
+    std::remove(tmp.c_str());
+    return "cannot write " + path.string() + ": " + std::strerror(err);
+  }
+  return {};
+}
+
+nlohmann::json interval(const identify::Estimate& e) { return nlohmann::json::array({e.low, e.high}); }
+
+std::string estimate_line(const char* name, const identify::Estimate& e, const char* unit) {
+  char text[200];
+  std::snprintf(text, sizeof text, "%-7s %-14.7g %-11s stderr %-10.3g 95 %% interval %.7g .. %.7g\n", name,
+                e.value, unit, e.std_error, e.low, e.high);
+  return text;
+}
+
+// Lag-1 autocorrelation beyond this many standard deviations of a white sequence's (1 / sqrt(n))
+// is noted: the intervals then claim more than the data give.
+constexpr double kWhiteLimit = 3.0;
+
+}  // namespace
+
+int run_identify(const IdentifyOptions& options) {
+  const std::string& path = options.csv_path;
+  const auto bad_input = [&](const std::string& why) {
+    std::cerr << "ldm-sim: identify: " << path << ": " << why << "\n";
+    return 2;
+  };
+  const auto failed = [&](const std::string& why) {
+    std::cerr << "ldm-sim: identify: " << path << ": " << why << "\n";
+    return 1;
+  };
+  std::string text;
+  if (std::string bad = read_file(path, text); !bad.empty()) return bad_input(bad);
+  identify::Recording recording;
+  if (std::string bad = identify::parse_csv(text, recording); !bad.empty()) return bad_input(bad);
+  text.clear();
+  text.shrink_to_fit();
+  const identify::Result result = identify::identify(recording);
+  if (result.failure == identify::Failure::bad_input) return bad_input(result.error);
+  if (!result.ok()) return failed(result.error);
+  const identify::Fit& fit = result.fit;
+
+  // The ideal plant of the identified dynamics, on the default plant's coil; its end stops
+  // widened to the positions recorded (in the plant's coordinates, without the sensor's offset).
+  const host::PlantParams def = host::default_plant();
+  host::PlantParams plant =
+      host::plant_from_dynamics(fit.omega_rad_s.value, fit.zeta.value, fit.gain_m_per_duty.value, def.mass_kg,
+                                def.resistance_ohm, def.supply_v);
+  const auto [lo, hi] = std::minmax_element(recording.x_m.begin(), recording.x_m.end());
+  plant.stop_low_m = std::min(def.stop_low_m, *lo - fit.offset_m.value);
+  plant.stop_high_m = std::max(def.stop_high_m, *hi - fit.offset_m.value);
+  if (auto bad = plant.validate()) return failed("the identified plant: " + *bad);
+
+  // The firmware's calibration of that plant (model_spec_for: its range and units).
+  double tick_s = options.tick_s;
+  if (tick_s == 0.0) {
+    const double us = fit.sample_interval_s * 1e6;
+    tick_s = us >= 20.0 && us <= 1000.0 && std::fabs(us - std::round(us)) <= 1e-6 * us ? std::round(us) * 1e-6
+                                                                                       : 100e-6;
+  }
+  ModelSpec spec;
+  if (std::string bad = model_spec_for(plant, tick_s, spec); !bad.empty())
+    return failed("the identified model is outside the firmware's range: " + bad);
+
+  const std::string csv_name = std::filesystem::path(path).filename().string();
+  if (!options.out_path.empty()) {
+    IdentifiedModel id;
+    id.source_csv = csv_name;
+    id.method = "output-error least squares on the exact ZOH model (ldm-sim identify)";
+    id.omega_rad_s = fit.omega_rad_s.value;
+    id.omega_rad_s_stderr = fit.omega_rad_s.std_error;
+    id.zeta = fit.zeta.value;
+    id.zeta_stderr = fit.zeta.std_error;
+    id.gain_m_per_duty = fit.gain_m_per_duty.value;
+    id.gain_m_per_duty_stderr = fit.gain_m_per_duty.std_error;
+    id.offset_m = fit.offset_m.value;
+    id.offset_m_stderr = fit.offset_m.std_error;
+    id.correlation_omega_zeta = fit.correlation[identify::omega][identify::zeta];
+    id.correlation_omega_gain = fit.correlation[identify::omega][identify::gain];
+    id.correlation_zeta_gain = fit.correlation[identify::zeta][identify::gain];
+    id.t_quantile = fit.t_quantile;
+    id.rms_residual_m = fit.rms_residual_m;
+    id.residual_lag1 = fit.residual_lag1;
+    id.samples = static_cast<double>(fit.samples);
+    id.sample_interval_s = fit.sample_interval_s;
+    const std::string comment =
+        "Identified by `ldm-sim identify` from " + csv_name +
+        ".\n[plant] is the ideal plant (inductance, back-EMF and friction 0) with the identified omega, zeta "
+        "and gain\non the default plant's mass, resistance and supply (the ideal model's response does not "
+        "depend on\nthem): stiffness = m w^2, damping = 2 zeta sqrt(k m), force constant = g k R / V. The "
+        "end "
+        "stops are\nthe default plant's, widened to the positions recorded: set them to the drive's stroke.\n"
+        "[identified] holds the estimates and their standard errors (intervals: value +- t_quantile x "
+        "stderr).";
+    if (std::string bad = write_file(options.out_path, plant_file_text(plant, &id, comment)); !bad.empty())
+      return failed("--out: " + bad);
+  }
+
+  const double n = static_cast<double>(fit.samples);
+  const bool white = std::fabs(fit.residual_lag1) <= kWhiteLimit / std::sqrt(n);
+  if (options.json) {
+    nlohmann::json j;
+    j["csv"] = path;
+    j["n"] = fit.samples;
+    j["sample_interval_s"] = fit.sample_interval_s;
+    const std::pair<const char*, const identify::Estimate*> estimates[] = {
+        {"omega_rad_s", &fit.omega_rad_s},
+        {"zeta", &fit.zeta},
+        {"gain_m_per_duty", &fit.gain_m_per_duty},
+        {"offset_m", &fit.offset_m}};
+    for (const auto& [name, e] : estimates) {
+      j[name] = e->value;
+      j[std::string(name) + "_stderr"] = e->std_error;
+      j[std::string(name) + "_interval"] = interval(*e);
+    }
+    j["confidence"] = 0.95;
+    j["t_quantile"] = fit.t_quantile;
+    j["correlation"] = {{"omega_zeta", fit.correlation[identify::omega][identify::zeta]},
+                        {"omega_gain", fit.correlation[identify::omega][identify::gain]},
+                        {"zeta_gain", fit.correlation[identify::zeta][identify::gain]}};
+    j["rms_residual_m"] = fit.rms_residual_m;
+    j["sigma_m"] = fit.sigma_m;
+    j["fit_pct"] = fit.fit_pct;
+    j["residual_lag1"] = fit.residual_lag1;
+    j["residuals_white"] = white;
+    j["iterations"] = fit.iterations;
+    j["start"] = fit.start;
+    j["arx"] = {
+        {"omega_rad_s", fit.arx_omega_rad_s}, {"zeta", fit.arx_zeta}, {"decimation", fit.arx_decimation}};
+    j["calibration"] = {{"tick_us", spec.tick_us},
+                        {"omega_urad_s", spec.omega_urad_s},
+                        {"zeta_ppm", spec.zeta_ppm},
+                        {"gain_nm_per_duty", spec.gain_nm_per_duty}};
+    if (!options.out_path.empty()) j["out"] = options.out_path;
+    std::cout << j.dump() << "\n";
+    return 0;
+  }
+  std::string out = "identified from " + path + ": " + std::to_string(fit.samples) + " samples every " +
+                    format("%.6g us", fit.sample_interval_s * 1e6) +
+                    format(" (%.6g ms)\n", (n - 1.0) * fit.sample_interval_s * 1e3);
+  out += estimate_line("omega", fit.omega_rad_s, "rad/s");
+  out += estimate_line("zeta", fit.zeta, "");
+  out += estimate_line("gain", fit.gain_m_per_duty, "m per duty");
+  out += estimate_line("offset", fit.offset_m, "m");
+  out += format("intervals: value +- t(0.975, n - 4) = %.4f x stderr, assuming white residuals",
+                fit.t_quantile) +
+         format("; correlation omega-zeta %.3f", fit.correlation[identify::omega][identify::zeta]) +
+         format(", omega-gain %.3f", fit.correlation[identify::omega][identify::gain]) +
+         format(", zeta-gain %.3f\n", fit.correlation[identify::zeta][identify::gain]);
+  out += format("RMS residual %.4g m", fit.rms_residual_m) + format(" (fit %.2f %%)", fit.fit_pct) +
+         format(", residuals' lag-1 autocorrelation %.3f", fit.residual_lag1) +
+         format(" (white: 0 +- %.3f)\n", 1.0 / std::sqrt(n));
+  if (!white) {
+    out += format(
+        "note: the residuals are correlated (lag-1 autocorrelation %.3f): the model misses part of the "
+        "response, or the sensor's noise is coloured, so the intervals are too narrow ",
+        fit.residual_lag1);
+    out += format("(by about %.2f x for AR(1) residuals)\n",
+                  std::sqrt((1.0 + fit.residual_lag1) / std::max(1e-9, 1.0 - fit.residual_lag1)));
+  }
+  out += "start of the fit: " + fit.start +
+         format(", then %g Levenberg-Marquardt iterations", static_cast<double>(fit.iterations));
+  if (fit.arx_decimation > 0)
+    out += format("; the ARX fit of lowest residual (decimation %g): ",
+                  static_cast<double>(fit.arx_decimation)) +
+           format("omega %.4g rad/s", fit.arx_omega_rad_s) + format(", zeta %.3g", fit.arx_zeta);
+  out += "\n";
+  out += format("firmware calibration at %g us ticks: ", static_cast<double>(spec.tick_us)) +
+         format("omega %.0f urad/s, ", static_cast<double>(spec.omega_urad_s)) +
+         format("zeta %.0f ppm, ", static_cast<double>(spec.zeta_ppm)) +
+         format("gain %.0f nm per duty\n", static_cast<double>(spec.gain_nm_per_duty));
+  if (!options.out_path.empty())
+    out += "wrote " + options.out_path + format(": the ideal plant on mass %g kg", plant.mass_kg) +
+           format(", resistance %g ohm", plant.resistance_ohm) + format(", supply %g V", plant.supply_v) +
+           " (the default plant's), with an [identified] table\n";
+  std::cout << out;
+  return 0;
+}
+
+}  // namespace ldm::sim::cli

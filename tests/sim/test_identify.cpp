@@ -1,0 +1,711 @@
+// `ldm-sim identify` and host/identify: omega, zeta and the gain from a recorded position
+// response, checked on recordings the simulator makes (ldm-sim --csv), with Gaussian noise of 1 %
+// of the move added to x_m here (fixed seeds):
+// - the discrete model is the ideal plant's, to rounding; noise-free recordings give the
+//   parameters to rounding;
+// - ideal default plant and lightly damped plant: omega within 0.5 %, zeta within 0.02, gain within
+//   0.5 %, the ~95 % intervals cover the truth; over 200 noise draws they cover it about 95 % of
+//   the time (the claim itself, which one draw cannot check);
+// - full default plant (inductance, back-EMF, friction): the truth is the firmware's calibration
+//   (model_spec_for, zeta with the back-EMF damping); the coil's inductance biases omega and the
+//   gain beyond 0.5 % there (figures printed, the limits named as measured), and the tool says its
+//   residuals are not white, so that its intervals are not to be trusted;
+// - the plant file of --out runs `ldm-sim --plant` with the identified calibration;
+// - bad input exits 2 with one line naming the problem and writes nothing; a fit outside the
+//   firmware's range exits 1.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <cstdio>
+#include <nlohmann/json.hpp>
+#include <numbers>
+#include <optional>
+#include <random>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "ldm/host/plant.hpp"
+#include "ldm/identify/identify.hpp"
+#include "ldm/sim/runner.hpp"
+#include "plant_file.hpp"
+#include "sim_cli.hpp"
+
+namespace ldm::sim::test {
+namespace {
+
+void figure(const std::string& name, double value, const char* unit, double limit) {
+  std::printf("figure %s %.6g %s (limit %.6g)\n", name.c_str(), value, unit, limit);
+}
+void figure(const std::string& name, double value, const char* unit) {
+  std::printf("figure %s %.6g %s (limit NONE)\n", name.c_str(), value, unit);
+}
+
+// Standard normal draws by Box-Muller on mt19937_64 (both fully specified, so the same seed gives
+// the same noise with any standard library).
+class Gauss {
+ public:
+  explicit Gauss(std::uint64_t seed) : rng_(seed) {}
+  double next() {
+    if (has_spare_) {
+      has_spare_ = false;
+      return spare_;
+    }
+    const double u1 = (static_cast<double>(rng_() >> 11) + 1.0) * 0x1.0p-53;  // (0, 1]
+    const double u2 = static_cast<double>(rng_() >> 11) * 0x1.0p-53;
+    const double r = std::sqrt(-2.0 * std::log(u1));
+    spare_ = r * std::sin(2.0 * std::numbers::pi * u2);
+    has_spare_ = true;
+    return r * std::cos(2.0 * std::numbers::pi * u2);
+  }
+
+ private:
+  std::mt19937_64 rng_;
+  double spare_ = 0.0;
+  bool has_spare_ = false;
+};
+
+// The flags of the plants (README: the lightly damped plant of `ldm-sim robustness`).
+const std::vector<std::string> kIdealFlags{"--inductance", "0", "--back-emf", "0", "--friction", "0"};
+const std::vector<std::string> kLightFlags{
+    "--mass",           "0.01", "--stiffness",  "100", "--damping",  "0.1",
+    "--force-constant", "0.3",  "--resistance", "3.6", "--supply",   "12",
+    "--inductance",     "0",    "--back-emf",   "0",   "--friction", "0"};
+
+host::PlantParams ideal_default() {
+  host::PlantParams p = host::default_plant();
+  p.inductance_h = 0.0;
+  p.back_emf_v_s_per_m = 0.0;
+  p.friction_n = 0.0;
+  return p;
+}
+
+host::PlantParams light_plant() {
+  host::PlantParams p = host::default_plant();
+  p.mass_kg = 0.01;
+  p.stiffness_n_per_m = 100.0;
+  p.damping_ns_per_m = 0.1;
+  p.force_constant_n_per_a = 0.3;
+  p.resistance_ohm = 3.6;
+  p.supply_v = 12.0;
+  p.inductance_h = 0.0;
+  p.back_emf_v_s_per_m = 0.0;
+  p.friction_n = 0.0;
+  return p;
+}
+
+// The truth the firmware would be calibrated to: model_spec_for (zeta with the back-EMF damping).
+struct Truth {
+  double omega_rad_s, zeta, gain_m_per_duty;
+};
+Truth truth_of(const host::PlantParams& plant) {
+  ModelSpec spec;
+  EXPECT_EQ(model_spec_for(plant, 100e-6, spec), "");
+  return Truth{spec.omega_urad_s * 1e-6, spec.zeta_ppm * 1e-6, spec.gain_nm_per_duty * 1e-9};
+}
+
+// A recording of sim::run in the library's convention: sample k + 1's duty was applied over
+// [t_k, t_k+1), sample 0's held the coil before.
+identify::Recording recording_of(const RunResult& run) {
+  identify::Recording r;
+  for (const Sample& s : run.samples) {
+    r.t_s.push_back(s.t_s);
+    r.x_m.push_back(s.x_m);
+  }
+  r.duty_before = run.samples.front().duty;
+  for (std::size_t k = 1; k < run.samples.size(); ++k) r.duty.push_back(run.samples[k].duty);
+  r.duty.push_back(run.samples.back().duty);
+  return r;
+}
+
+RunResult run_move(const host::PlantParams& plant, double from_m, double target_m, double duration_s) {
+  RunConfig c;
+  c.plant = plant;
+  c.duty_max = host::default_duty_max();
+  c.tick_s = 100e-6;
+  c.from_m = from_m;
+  c.moves = {MoveCommand{0.0, target_m}};
+  c.duration_s = duration_s;
+  RunResult r = run(c);
+  EXPECT_TRUE(r.ok()) << r.error;
+  return r;
+}
+
+// sigma = 1 % of the recorded range (the move).
+double noise_sigma(const std::vector<double>& x) {
+  const auto [lo, hi] = std::minmax_element(x.begin(), x.end());
+  return 0.01 * (*hi - *lo);
+}
+
+void add_noise(std::vector<double>& x, double sigma, std::uint64_t seed) {
+  Gauss g(seed);
+  for (double& v : x) v += sigma * g.next();
+}
+
+// ---- The model and the quantile ---------------------------------------------------------------
+
+TEST(IdentifyModel, SimulateIsTheIdealPlantsZeroOrderHold) {
+  // Plants under, near and over critical damping, and a staircase of duties.
+  const host::PlantParams plants[] = {ideal_default(), light_plant(),
+                                      host::plant_from_dynamics(200.0, 1.3, 0.02),
+                                      host::plant_from_dynamics(7.0, 0.0, 0.1)};
+  std::vector<double> duty;
+  for (int k = 0; k < 3000; ++k) duty.push_back(0.1 * ((k / 137) % 7) - 0.3);
+  const double h = 100e-6, before = 0.05;
+  double worst = 0.0;
+  for (const host::PlantParams& p : plants) {
+    auto plant = host::make_ideal_plant(p);
+    const double g = p.gain_m_per_duty();
+    plant->reset(host::PlantState{g * before, 0.0, 0.0});
+    const auto x = identify::simulate(p.natural_frequency_rad_s(), p.damping_ratio(), g, 0.0, h, before, duty,
+                                      duty.size());
+    for (std::size_t k = 0; k < duty.size(); ++k) {
+      worst = std::max(worst, std::fabs(x[k] - plant->state().x_m) / g);
+      plant->advance(h, duty[k]);
+    }
+  }
+  figure("simulate_vs_ideal_plant_per_duty", worst, "m/(m per duty)", 1e-10);
+  EXPECT_LE(worst, 1e-10);
+}
+
+TEST(IdentifyModel, StudentQuantile) {
+  // t(0.975, dof) from the tables.
+  const std::pair<double, double> table[] = {
+      {10, 2.228139}, {46, 2.012896}, {100, 1.983972}, {1000, 1.962339}};
+  for (const auto& [dof, t] : table) EXPECT_NEAR(identify::t975(dof), t, 1e-5) << dof;
+}
+
+// ---- The library on in-process runs -------------------------------------------------------------
+
+TEST(IdentifyLibrary, NoiseFreeRecordingGivesTheParameters) {
+  for (const host::PlantParams& p : {ideal_default(), light_plant()}) {
+    const identify::Recording rec = recording_of(run_move(p, 0.0, 0.005, 0.25));
+    const identify::Result r = identify::identify(rec);
+    ASSERT_TRUE(r.ok()) << r.error;
+    const Truth t = truth_of(p);
+    EXPECT_NEAR(r.fit.omega_rad_s.value / p.natural_frequency_rad_s(), 1.0, 1e-9);
+    EXPECT_NEAR(r.fit.zeta.value, p.damping_ratio(), 1e-9);
+    EXPECT_NEAR(r.fit.gain_m_per_duty.value / p.gain_m_per_duty(), 1.0, 1e-9);
+    EXPECT_NEAR(r.fit.offset_m.value, 0.0, 1e-12);
+    EXPECT_NEAR(r.fit.omega_rad_s.value / t.omega_rad_s, 1.0, 1e-6);
+  }
+}
+
+// The claim of the intervals: over many noise draws they cover the truth about 95 % of the time,
+// and the errors in units of the stated standard errors have a spread of about 1.
+TEST(IdentifyLibrary, IntervalsCoverAbout95PercentOverNoiseDraws) {
+  constexpr int kDraws = 200;
+  const std::pair<const char*, host::PlantParams> plants[] = {{"ideal", ideal_default()},
+                                                              {"light", light_plant()}};
+  for (const auto& [name, plant] : plants) {
+    const identify::Recording clean = recording_of(run_move(plant, 0.0, 0.005, 0.25));
+    const double sigma = noise_sigma(clean.x_m);
+    const Truth t = truth_of(plant);
+    const double truths[3] = {t.omega_rad_s, t.zeta, t.gain_m_per_duty};
+    const char* names[3] = {"omega", "zeta", "gain"};
+    int covered[3] = {0, 0, 0};
+    double z2[3] = {0, 0, 0};
+    for (int draw = 0; draw < kDraws; ++draw) {
+      identify::Recording rec = clean;
+      add_noise(rec.x_m, sigma, 1000u + static_cast<std::uint64_t>(draw));
+      const identify::Result r = identify::identify(rec);
+      ASSERT_TRUE(r.ok()) << r.error;
+      const identify::Estimate* e[3] = {&r.fit.omega_rad_s, &r.fit.zeta, &r.fit.gain_m_per_duty};
+      for (int i = 0; i < 3; ++i) {
+        covered[i] += e[i]->low <= truths[i] && truths[i] <= e[i]->high;
+        const double z = (e[i]->value - truths[i]) / e[i]->std_error;
+        z2[i] += z * z;
+      }
+    }
+    for (int i = 0; i < 3; ++i) {
+      const double coverage = 100.0 * covered[i] / kDraws;
+      const double spread = std::sqrt(z2[i] / kDraws);
+      // 95 % of 200 draws: 190 -+ 3.1 (binomial); 88 % is more than 4 of its deviations below.
+      figure(std::string(name) + "_" + names[i] + "_coverage_of_200_draws", coverage, "%", 88.0);
+      figure(std::string(name) + "_" + names[i] + "_rms_error_in_stderrs", spread, "", 1.25);
+      EXPECT_GE(coverage, 88.0) << name << " " << names[i];
+      EXPECT_LE(coverage, 99.5) << name << " " << names[i];
+      EXPECT_LE(spread, 1.25) << name << " " << names[i];
+      EXPECT_GE(spread, 0.8) << name << " " << names[i];
+    }
+  }
+}
+
+// At rest away from 0 (held by its duty), and a sensor whose zero is elsewhere: the offset is
+// the sensor's, the gain the drive's.
+TEST(IdentifyLibrary, StartAwayFromZeroAndSensorOffset) {
+  const host::PlantParams p = ideal_default();
+  identify::Recording rec = recording_of(run_move(p, 0.002, 0.007, 0.25));
+  const double sigma = noise_sigma(rec.x_m);
+  add_noise(rec.x_m, sigma, 7);
+  for (double& x : rec.x_m) x += 0.003;  // the sensor reads 3 mm more
+  const identify::Result r = identify::identify(rec);
+  ASSERT_TRUE(r.ok()) << r.error;
+  const Truth t = truth_of(p);
+  const double omega_err = 100.0 * std::fabs(r.fit.omega_rad_s.value / t.omega_rad_s - 1.0);
+  const double gain_err = 100.0 * std::fabs(r.fit.gain_m_per_duty.value / t.gain_m_per_duty - 1.0);
+  const double offset_err = std::fabs(r.fit.offset_m.value - 0.003);
+  figure("from_2mm_omega_err", omega_err, "%", 0.5);
+  figure("from_2mm_gain_err", gain_err, "%", 0.5);
+  figure("from_2mm_offset_err", offset_err * 1e3, "mm", 4.0 * r.fit.offset_m.std_error * 1e3);
+  EXPECT_LE(omega_err, 0.5);
+  EXPECT_LE(gain_err, 0.5);
+  EXPECT_LE(offset_err, 4.0 * r.fit.offset_m.std_error);
+}
+
+TEST(IdentifyLibrary, ChecksTheRecording) {
+  identify::Recording ok = recording_of(run_move(ideal_default(), 0.0, 0.005, 0.05));
+  EXPECT_EQ(identify::check(ok), "");
+  identify::Recording r = ok;
+  r.x_m.pop_back();
+  EXPECT_NE(identify::check(r).find("differ in length"), std::string::npos);
+  r = ok;
+  r.x_m[10] = std::nan("");
+  EXPECT_NE(identify::check(r).find("sample 10: x_m is not a finite number"), std::string::npos);
+  r = ok;
+  r.t_s[20] = r.t_s[19];
+  EXPECT_NE(identify::check(r).find("time must increase"), std::string::npos);
+  r = ok;
+  r.t_s[20] += 1e-6;
+  EXPECT_NE(identify::check(r).find("uniform"), std::string::npos);
+  r = ok;
+  r.t_s[20] += 1e-13;  // rounding: accepted
+  EXPECT_EQ(identify::check(r), "");
+  r = ok;
+  std::fill(r.duty.begin(), r.duty.end(), r.duty_before);
+  EXPECT_NE(identify::check(r).find("no excitation"), std::string::npos);
+  r = ok;
+  r.duty.back() = 0.3;  // after the last sample: still no excitation
+  std::fill(r.duty.begin(), r.duty.end() - 1, r.duty_before);
+  EXPECT_NE(identify::check(r).find("no excitation"), std::string::npos);
+}
+
+// ---- The command line ---------------------------------------------------------------------------
+
+// Writes ldm-sim's CSV `text` with noise of sigma on x_m (12 significant digits, as ldm-sim).
+std::string with_noise(const std::string& text, double sigma, std::uint64_t seed) {
+  std::istringstream in(text);
+  std::string line, out;
+  std::getline(in, line);
+  out += line + "\n";
+  Gauss g(seed);
+  while (std::getline(in, line)) {
+    if (line.empty()) continue;
+    double t, x, v, d, i;
+    EXPECT_EQ(std::sscanf(line.c_str(), "%lf,%lf,%lf,%lf,%lf", &t, &x, &v, &d, &i), 5) << line;
+    char row[200];
+    std::snprintf(row, sizeof row, "%.12g,%.12g,%.12g,%.12g,%.12g\n", t, x + sigma * g.next(), v, d, i);
+    out += row;
+  }
+  return out;
+}
+
+double recorded_range(const std::string& csv) {
+  identify::Recording r;
+  EXPECT_EQ(identify::parse_csv(csv, r), "");
+  const auto [lo, hi] = std::minmax_element(r.x_m.begin(), r.x_m.end());
+  return *hi - *lo;
+}
+
+nlohmann::json identify_json(const std::filesystem::path& csv, std::vector<std::string> extra = {}) {
+  std::vector<std::string> args{"identify", csv.string(), "--json"};
+  args.insert(args.end(), extra.begin(), extra.end());
+  const CliResult r = run_sim(args);
+  EXPECT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(r.err, "");
+  const auto j = nlohmann::json::parse(r.out, nullptr, false);
+  EXPECT_FALSE(j.is_discarded()) << r.out;
+  return j;
+}
+
+struct Errors {
+  double omega_pct, zeta_abs, gain_pct;
+  bool omega_covered, zeta_covered, gain_covered;
+};
+
+// coverage_claimed: the case's intervals must cover the truth (its figures' limit 1), else
+// they are reported only.
+Errors report(const std::string& name, const nlohmann::json& j, const Truth& t, bool coverage_claimed) {
+  Errors e{};
+  const auto covered = [&](const char* key, double truth) {
+    return j[key][0].get<double>() <= truth && truth <= j[key][1].get<double>();
+  };
+  e.omega_pct = 100.0 * (j["omega_rad_s"].get<double>() / t.omega_rad_s - 1.0);
+  e.zeta_abs = j["zeta"].get<double>() - t.zeta;
+  e.gain_pct = 100.0 * (j["gain_m_per_duty"].get<double>() / t.gain_m_per_duty - 1.0);
+  e.omega_covered = covered("omega_rad_s_interval", t.omega_rad_s);
+  e.zeta_covered = covered("zeta_interval", t.zeta);
+  e.gain_covered = covered("gain_m_per_duty_interval", t.gain_m_per_duty);
+  const std::pair<const char*, bool> covers[] = {{"_omega_covered", e.omega_covered},
+                                                 {"_zeta_covered", e.zeta_covered},
+                                                 {"_gain_covered", e.gain_covered}};
+  for (const auto& [suffix, value] : covers) {
+    if (coverage_claimed) {
+      figure(name + suffix, value, "", 1.0);
+      EXPECT_TRUE(value) << name << suffix;
+    } else {
+      figure(name + suffix, value, "");
+    }
+  }
+  std::printf(
+      "%s: omega %.6g rad/s (true %.6g, stderr %.3g, interval %.6g..%.6g), zeta %.6g (true %.6g, stderr "
+      "%.3g, "
+      "interval %.6g..%.6g), gain %.6g m/duty (true %.6g, stderr %.3g, interval %.6g..%.6g), offset %.3g m, "
+      "rms residual %.3g m, lag-1 %.3f, n %d\n",
+      name.c_str(), j["omega_rad_s"].get<double>(), t.omega_rad_s, j["omega_rad_s_stderr"].get<double>(),
+      j["omega_rad_s_interval"][0].get<double>(), j["omega_rad_s_interval"][1].get<double>(),
+      j["zeta"].get<double>(), t.zeta, j["zeta_stderr"].get<double>(), j["zeta_interval"][0].get<double>(),
+      j["zeta_interval"][1].get<double>(), j["gain_m_per_duty"].get<double>(), t.gain_m_per_duty,
+      j["gain_m_per_duty_stderr"].get<double>(), j["gain_m_per_duty_interval"][0].get<double>(),
+      j["gain_m_per_duty_interval"][1].get<double>(), j["offset_m"].get<double>(),
+      j["rms_residual_m"].get<double>(), j["residual_lag1"].get<double>(), j["n"].get<int>());
+  return e;
+}
+
+// Records `flags` with ldm-sim --csv, adds the noise, identifies; the figures against the truth.
+struct CliCase {
+  const char* name;
+  std::vector<std::string> flags;
+  host::PlantParams plant;
+  std::uint64_t seed;  // of the noise: one per case, so that the cases are independent draws
+  bool coverage_claimed;
+};
+
+Errors run_case(const CliCase& c, TempDir& dir, nlohmann::json& j) {
+  std::vector<std::string> args = c.flags;
+  args.insert(args.end(), {"--csv", (dir / "clean.csv").string()});
+  const CliResult rec = run_sim(args);
+  EXPECT_EQ(rec.status, 0) << rec.err;
+  const std::string clean = read_text(dir / "clean.csv");
+  const double range = recorded_range(clean);
+  write_text(dir / "noisy.csv", with_noise(clean, 0.01 * range, c.seed));
+  j = identify_json(dir / "noisy.csv");
+  return report(c.name, j, truth_of(c.plant), c.coverage_claimed);
+}
+
+std::vector<std::string> concat(std::vector<std::string> a, const std::vector<std::string>& b) {
+  a.insert(a.end(), b.begin(), b.end());
+  return a;
+}
+
+TEST(IdentifyCli, IdealDefaultPlant) {
+  TempDir dir;
+  nlohmann::json j;
+  const Errors e =
+      run_case({"ideal", concat({"--target-mm", "5"}, kIdealFlags), ideal_default(), 1, true}, dir, j);
+  figure("ideal_omega_err", std::fabs(e.omega_pct), "%", 0.5);
+  figure("ideal_zeta_err", std::fabs(e.zeta_abs), "", 0.02);
+  figure("ideal_gain_err", std::fabs(e.gain_pct), "%", 0.5);
+  EXPECT_LE(std::fabs(e.omega_pct), 0.5);
+  EXPECT_LE(std::fabs(e.zeta_abs), 0.02);
+  EXPECT_LE(std::fabs(e.gain_pct), 0.5);
+  EXPECT_TRUE(j["residuals_white"].get<bool>());
+}
+
+TEST(IdentifyCli, LightlyDampedPlant) {
+  TempDir dir;
+  nlohmann::json j;
+  // A step and a step back, each left to ring (zeta 0.05 rings for about 0.2 s).
+  const Errors e = run_case({"light", concat(kLightFlags, {"--stages", "50:250,25", "--duration-ms", "500"}),
+                             light_plant(), 2, true},
+                            dir, j);
+  figure("light_omega_err", std::fabs(e.omega_pct), "%", 0.5);
+  figure("light_zeta_err", std::fabs(e.zeta_abs), "", 0.02);
+  figure("light_gain_err", std::fabs(e.gain_pct), "%", 0.5);
+  EXPECT_LE(std::fabs(e.omega_pct), 0.5);
+  EXPECT_LE(std::fabs(e.zeta_abs), 0.02);
+  EXPECT_LE(std::fabs(e.gain_pct), 0.5);
+  EXPECT_TRUE(j["residuals_white"].get<bool>());
+  // The optimal move of the firmware (which leaves no ringing) identifies it too.
+  nlohmann::json jm;
+  const Errors m =
+      run_case({"light_move", concat(kLightFlags, {"--target-mm", "5"}), light_plant(), 3, false}, dir, jm);
+  figure("light_move_omega_err", std::fabs(m.omega_pct), "%", 0.5);
+  figure("light_move_zeta_err", std::fabs(m.zeta_abs), "", 0.02);
+  figure("light_move_gain_err", std::fabs(m.gain_pct), "%", 0.5);
+  EXPECT_LE(std::fabs(m.omega_pct), 0.5);
+  EXPECT_LE(std::fabs(m.zeta_abs), 0.02);
+  EXPECT_LE(std::fabs(m.gain_pct), 0.5);
+}
+
+// The full model the simulator runs by default: the coil's inductance (L/R = 0.56 ms) lags the
+// force, which a second-order model can only take up in omega, and with the offset, the gain;
+// stiction holds the coil up to friction / k = 0.12 mm off its rest position. The claim of
+// 0.5 % does not hold for omega and the gain here (about 1.4 % and 1.7 %, noise-free 1.4 % and
+// 1.8 %): the limits below are those measured biases with a margin, named as such, and the tool
+// says its residuals are not white (so its intervals, which miss the truth, are not to be
+// trusted). Without the inductance omega and zeta meet the claim; friction still biases the gain
+// by about 0.5 %, with white residuals: a bias the whiteness check does not see.
+TEST(IdentifyCli, FullDefaultPlant) {
+  TempDir dir;
+  nlohmann::json j;
+  const Errors e = run_case({"full", {"--target-mm", "5"}, host::default_plant(), 4, false}, dir, j);
+  figure("full_omega_err", std::fabs(e.omega_pct), "%", 2.0);
+  figure("full_zeta_err", std::fabs(e.zeta_abs), "", 0.02);
+  figure("full_gain_err", std::fabs(e.gain_pct), "%", 3.0);
+  // Must exceed its limit: the residuals are flagged as not white.
+  figure("full_residual_lag1_above", j["residual_lag1"].get<double>(), "",
+         3.0 / std::sqrt(j["n"].get<double>()));
+  EXPECT_LE(std::fabs(e.omega_pct), 2.0);
+  EXPECT_LE(std::fabs(e.zeta_abs), 0.02);
+  EXPECT_LE(std::fabs(e.gain_pct), 3.0);
+  EXPECT_FALSE(j["residuals_white"].get<bool>());
+  // The same without the inductance: the bias is the coil's.
+  nlohmann::json jl;
+  host::PlantParams no_l = host::default_plant();
+  no_l.inductance_h = 0.0;
+  const Errors l = run_case(
+      {"full_without_inductance", {"--target-mm", "5", "--inductance", "0"}, no_l, 5, false}, dir, jl);
+  figure("full_without_inductance_omega_err", std::fabs(l.omega_pct), "%", 0.5);
+  figure("full_without_inductance_zeta_err", std::fabs(l.zeta_abs), "", 0.02);
+  figure("full_without_inductance_gain_err", std::fabs(l.gain_pct), "%", 1.0);
+  EXPECT_LE(std::fabs(l.omega_pct), 0.5);
+  EXPECT_LE(std::fabs(l.zeta_abs), 0.02);
+  EXPECT_LE(std::fabs(l.gain_pct), 1.0);
+}
+
+TEST(IdentifyCli, TextOutput) {
+  TempDir dir;
+  ASSERT_EQ(run_sim(concat({"--target-mm", "5", "--csv", (dir / "rec.csv").string()}, kIdealFlags)).status,
+            0);
+  const CliResult r = run_sim({"identify", (dir / "rec.csv").string()});
+  ASSERT_EQ(r.status, 0) << r.err;
+  for (const char* text : {"omega ", "zeta ", "gain ", "offset ", "stderr", "95 % interval", "RMS residual",
+                           "2501 samples every 100 us", "firmware calibration at 100 us ticks"})
+    EXPECT_NE(r.out.find(text), std::string::npos) << "lacks '" << text << "':\n" << r.out;
+  // The full model: the note that the intervals assume white residuals.
+  ASSERT_EQ(run_sim({"--target-mm", "5", "--csv", (dir / "full.csv").string()}).status, 0);
+  const CliResult f = run_sim({"identify", (dir / "full.csv").string()});
+  ASSERT_EQ(f.status, 0) << f.err;
+  EXPECT_NE(f.out.find("note: the residuals are correlated"), std::string::npos) << f.out;
+}
+
+// --out: a plant file ldm-sim --plant runs, calibrated as identified.
+TEST(IdentifyCli, PlantFileRoundTrip) {
+  TempDir dir;
+  ASSERT_EQ(run_sim(concat(kLightFlags, {"--stages", "50:250,25", "--duration-ms", "500", "--csv",
+                                         (dir / "clean.csv").string()}))
+                .status,
+            0);
+  const std::string clean = read_text(dir / "clean.csv");
+  write_text(dir / "rec.csv", with_noise(clean, 0.01 * recorded_range(clean), 2));
+  const nlohmann::json id = identify_json(dir / "rec.csv", {"--out", (dir / "plant.toml").string()});
+  const std::string toml = read_text(dir / "plant.toml");
+  for (const char* text :
+       {"[plant]", "inductance_h = 0.0", "back_emf_v_s_per_m = 0.0", "friction_n = 0.0", "mass_kg = 0.01",
+        "[identified]", "source_csv = \"rec.csv\"", "omega_rad_s_stderr = "})
+    EXPECT_NE(toml.find(text), std::string::npos) << "lacks '" << text << "':\n" << toml;
+  const CliResult r = run_sim({"--plant", (dir / "plant.toml").string(), "--target-mm", "5", "--json"});
+  ASSERT_EQ(r.status, 0) << r.err;
+  const auto j = nlohmann::json::parse(r.out, nullptr, false);
+  ASSERT_FALSE(j.is_discarded()) << r.out;
+  const auto& plant = j["plant"];
+  const double w = plant["natural_frequency_rad_s"].get<double>();
+  const double z = plant["damping_ratio"].get<double>();
+  const double g = plant["gain_m_per_duty"].get<double>();
+  const double worst =
+      std::max({std::fabs(w / id["omega_rad_s"].get<double>() - 1.0), std::fabs(z - id["zeta"].get<double>()),
+                std::fabs(g / id["gain_m_per_duty"].get<double>() - 1.0)});
+  figure("round_trip_calibration_mismatch", worst, "", 1e-12);
+  EXPECT_LE(worst, 1e-12);
+  // The calibration the firmware holds for it: identify's report, in the firmware's units.
+  ModelSpec spec;
+  host::PlantParams p = host::plant_from_dynamics(w, z, g);
+  ASSERT_EQ(model_spec_for(p, 100e-6, spec), "");
+  EXPECT_EQ(spec.omega_urad_s, id["calibration"]["omega_urad_s"].get<std::uint32_t>());
+  EXPECT_EQ(spec.zeta_ppm, id["calibration"]["zeta_ppm"].get<std::uint32_t>());
+  EXPECT_EQ(spec.gain_nm_per_duty, id["calibration"]["gain_nm_per_duty"].get<std::int32_t>());
+  // The move plays and settles on it (the ideal model: inductance, back-EMF and friction 0).
+  EXPECT_TRUE(j["settling_time_s"].is_number()) << r.out;
+  // The [identified] table reads back as written, to the bit.
+  host::PlantParams read = host::default_plant();
+  std::optional<cli::IdentifiedModel> model;
+  ASSERT_EQ(cli::read_plant_file((dir / "plant.toml").string(), read, &model), std::nullopt);
+  ASSERT_TRUE(model.has_value());
+  EXPECT_EQ(model->source_csv, "rec.csv");
+  EXPECT_EQ(model->omega_rad_s, id["omega_rad_s"].get<double>());
+  EXPECT_EQ(model->omega_rad_s_stderr, id["omega_rad_s_stderr"].get<double>());
+  EXPECT_EQ(model->zeta, id["zeta"].get<double>());
+  EXPECT_EQ(model->zeta_stderr, id["zeta_stderr"].get<double>());
+  EXPECT_EQ(model->gain_m_per_duty, id["gain_m_per_duty"].get<double>());
+  EXPECT_EQ(model->gain_m_per_duty_stderr, id["gain_m_per_duty_stderr"].get<double>());
+  EXPECT_EQ(model->correlation_omega_zeta, id["correlation"]["omega_zeta"].get<double>());
+  EXPECT_EQ(model->samples, id["n"].get<double>());
+  EXPECT_EQ(read.natural_frequency_rad_s(), w);
+  EXPECT_EQ(read.inductance_h, 0.0);
+  EXPECT_EQ(read.friction_n, 0.0);
+}
+
+TEST(IdentifyCli, PlantFileIdentifiedTableIsChecked) {
+  TempDir dir;
+  write_text(dir / "typo.toml", "[plant]\nmass_kg = 0.01\n[identified]\nomega_rad_s = 40\nomgea = 1\n");
+  CliResult r = run_sim({"--plant", (dir / "typo.toml").string(), "--target-mm", "5"});
+  EXPECT_EQ(r.status, 2);
+  EXPECT_NE(r.err.find("unknown key identified.omgea"), std::string::npos) << r.err;
+  write_text(dir / "partial.toml", "[plant]\nmass_kg = 0.01\n[identified]\nomega_rad_s = 40\n");
+  r = run_sim({"--plant", (dir / "partial.toml").string(), "--target-mm", "5"});
+  EXPECT_EQ(r.status, 2);
+  EXPECT_NE(r.err.find("[identified] lacks omega_rad_s_stderr"), std::string::npos) << r.err;
+  write_text(dir / "other.toml", "[plant]\nmass_kg = 0.01\n[other]\nx = 1\n");
+  r = run_sim({"--plant", (dir / "other.toml").string(), "--target-mm", "5"});
+  EXPECT_EQ(r.status, 2);
+  EXPECT_NE(r.err.find("unknown top-level key 'other'"), std::string::npos) << r.err;
+}
+
+TEST(IdentifyCli, Help) {
+  const CliResult r = run_sim({"identify", "--help"});
+  EXPECT_EQ(r.status, 0) << r.err;
+  for (const char* text : {"Levenberg-Marquardt", "t_s,x_m,v_mps,duty,current_a", "ARX", "(J^T J)^-1",
+                           "interval ending at its t_s", "--out", "--tick-us", "--json"})
+    EXPECT_NE(r.out.find(text), std::string::npos) << "lacks '" << text << "':\n" << r.out;
+  EXPECT_NE(run_sim({"--help"}).out.find("identify"), std::string::npos);
+}
+
+// ---- Bad input and failed fits ------------------------------------------------------------------
+
+struct BadCsv {
+  const char* name;
+  const char* mentions;
+  int status;
+};
+
+// A valid recording's text, edited by each case.
+std::string good_csv() {
+  std::string out = "t_s,x_m,v_mps,duty,current_a\n";
+  const std::vector<double> duty(200, 0.3);
+  const auto x = identify::simulate(40.0, 0.5, 0.05, 0.0, 1e-3, 0.0, duty, 200);
+  for (std::size_t k = 0; k < 200; ++k) {
+    char row[160];
+    std::snprintf(row, sizeof row, "%.12g,%.12g,0,%.12g,0\n", static_cast<double>(k) * 1e-3, x[k],
+                  k == 0 ? 0.0 : 0.3);
+    out += row;
+  }
+  return out;
+}
+
+std::string replace_line(const std::string& text, std::size_t line, const std::string& with) {
+  std::istringstream in(text);
+  std::string l, out;
+  for (std::size_t n = 1; std::getline(in, l); ++n) out += (n == line ? with : l) + "\n";
+  return out;
+}
+
+std::string first_lines(const std::string& text, std::size_t lines) {
+  std::size_t end = 0;
+  for (std::size_t n = 0; n < lines && end != std::string::npos; ++n) {
+    end = text.find('\n', end);
+    if (end != std::string::npos) ++end;
+  }
+  return text.substr(0, end);
+}
+
+std::string edited(const std::string& name) {
+  const std::string good = good_csv();
+  if (name == "MissingColumn") return replace_line(good, 1, "t_s,position,v_mps,duty,current_a");
+  if (name == "NaN") return replace_line(good, 30, "0.028,nan,0,0.3,0");
+  if (name == "Infinite") return replace_line(good, 30, "0.028,0.001,0,inf,0");
+  if (name == "NotANumber") return replace_line(good, 30, "0.028,abc,0,0.3,0");
+  if (name == "NonIncreasingTime") return replace_line(good, 30, "0.027,0.001,0,0.3,0");
+  if (name == "NonUniformTime") return replace_line(good, 30, "0.0281,0.001,0,0.3,0");
+  if (name == "FieldCount") return replace_line(good, 30, "0.028,0.001,0,0.3");
+  if (name == "TooShort") return first_lines(good, 41);  // the header and 40 samples
+  if (name == "ConstantDuty") {
+    std::string out = "t_s,x_m,duty\n";
+    for (int k = 0; k < 100; ++k) out += std::to_string(k * 1e-3) + ",0.001,0.2\n";
+    return out;
+  }
+  if (name == "Empty") return "";
+  return good;
+}
+
+class RejectsBadRecording : public testing::TestWithParam<BadCsv> {};
+
+TEST_P(RejectsBadRecording, OneLineAndNothingWritten) {
+  const BadCsv& c = GetParam();
+  TempDir dir;
+  write_text(dir / "rec.csv", edited(c.name));
+  const CliResult r =
+      run_sim({"identify", (dir / "rec.csv").string(), "--out", (dir / "plant.toml").string()});
+  EXPECT_EQ(r.status, c.status) << r.err;
+  EXPECT_EQ(line_count(r.err), 1) << r.err;
+  EXPECT_EQ(r.err.rfind("ldm-sim: identify: ", 0), 0u) << r.err;
+  EXPECT_NE(r.err.find(c.mentions), std::string::npos) << "should mention '" << c.mentions << "': " << r.err;
+  EXPECT_EQ(r.out, "");
+  EXPECT_FALSE(std::filesystem::exists(dir / "plant.toml"));
+}
+
+const BadCsv kBadCsvs[] = {
+    {"MissingColumn", "no column 'x_m'", 2},
+    {"NaN", "line 30: x_m 'nan' is not a finite number", 2},
+    {"Infinite", "line 30: duty 'inf' is not a finite number", 2},
+    {"NotANumber", "line 30: x_m 'abc' is not a number", 2},
+    {"NonIncreasingTime", "line 30: t_s 0.027 is not after", 2},
+    {"NonUniformTime", "line 30: t_s 0.0281 is off the uniform grid", 2},
+    {"FieldCount", "line 30: 4 fields, the header has 5", 2},
+    {"TooShort", "40 samples, at least 50 needed", 2},
+    {"ConstantDuty", "the duty is constant", 2},
+    {"Empty", "empty file", 2},
+};
+
+std::string bad_csv_name(const testing::TestParamInfo<BadCsv>& param) { return param.param.name; }
+
+INSTANTIATE_TEST_SUITE_P(IdentifyCli, RejectsBadRecording, testing::ValuesIn(kBadCsvs), bad_csv_name);
+
+TEST(IdentifyCli, GoodCsvOfTheBadInputTestsIsAccepted) {
+  TempDir dir;
+  write_text(dir / "rec.csv", good_csv());
+  const nlohmann::json j = identify_json(dir / "rec.csv");
+  EXPECT_NEAR(j["omega_rad_s"].get<double>(), 40.0, 1e-6);
+  EXPECT_NEAR(j["zeta"].get<double>(), 0.5, 1e-8);
+  // Samples 1 ms apart: a valid tick, so the calibration is checked and reported at 1000 us.
+  EXPECT_EQ(j["calibration"]["tick_us"].get<int>(), 1000);
+}
+
+TEST(IdentifyCli, FileProblemsAndOptions) {
+  TempDir dir;
+  CliResult r = run_sim({"identify", (dir / "missing.csv").string()});
+  EXPECT_EQ(r.status, 2);
+  EXPECT_NE(r.err.find("cannot open"), std::string::npos) << r.err;
+  r = run_sim({"identify", dir.path().string()});
+  EXPECT_EQ(r.status, 2);
+  EXPECT_NE(r.err.find("is a directory"), std::string::npos) << r.err;
+  r = run_sim({"identify"});
+  EXPECT_EQ(r.status, 2);
+  EXPECT_EQ(line_count(r.err), 1) << r.err;
+  write_text(dir / "rec.csv", good_csv());
+  r = run_sim({"identify", (dir / "rec.csv").string(), "--tick-us", "12.5"});
+  EXPECT_EQ(r.status, 2);
+  EXPECT_NE(r.err.find("--tick-us"), std::string::npos) << r.err;
+  r = run_sim({"--mass", "1", "identify", (dir / "rec.csv").string()});
+  EXPECT_EQ(r.status, 2);
+  EXPECT_NE(r.err.find("identify: --mass does not apply"), std::string::npos) << r.err;
+  r = run_sim({"identify", (dir / "rec.csv").string(), "--out", (dir / "no-such-dir" / "p.toml").string()});
+  EXPECT_EQ(r.status, 1);
+  EXPECT_NE(r.err.find("--out: cannot write"), std::string::npos) << r.err;
+}
+
+// A fit outside the firmware's range (omega 5..500 rad/s): exit 1 with the reason.
+TEST(IdentifyCli, FitOutsideTheFirmwaresRange) {
+  TempDir dir;
+  std::string csv = "t_s,x_m,duty\n";
+  std::vector<double> duty(3000, 0.3);
+  const auto x = identify::simulate(2.0, 0.3, 0.05, 0.0, 1e-3, 0.0, duty, duty.size());
+  for (std::size_t k = 0; k < duty.size(); ++k) {
+    char row[120];
+    std::snprintf(row, sizeof row, "%.12g,%.12g,%.12g\n", static_cast<double>(k) * 1e-3, x[k],
+                  k == 0 ? 0.0 : 0.3);
+    csv += row;
+  }
+  write_text(dir / "slow.csv", csv);
+  const CliResult r =
+      run_sim({"identify", (dir / "slow.csv").string(), "--out", (dir / "plant.toml").string()});
+  EXPECT_EQ(r.status, 1) << r.err;
+  EXPECT_EQ(line_count(r.err), 1) << r.err;
+  EXPECT_NE(r.err.find("outside the firmware's 5..500 rad/s"), std::string::npos) << r.err;
+  EXPECT_FALSE(std::filesystem::exists(dir / "plant.toml"));
+}
+
+}  // namespace
+}  // namespace ldm::sim::test
