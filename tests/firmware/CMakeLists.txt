@@ -23,6 +23,12 @@ ldm_add_test(test_app
   SOURCES test_app.cpp
   LIBS ldm_firmware ldm_hal_fake ldm_plant)
 
+# The static duty-to-position curve: the table's arithmetic, its refusals, the chord plan, and the
+# App, estimator and prediction with it.
+ldm_add_test(test_curve
+  SOURCES test_curve.cpp
+  LIBS ldm_firmware ldm_hal_fake ldm_plant)
+
 # What two contexts share (mailboxes, rings, the fault latch, the application's tick and
 # planning): stress tests on real threads, also built under ThreadSanitizer (the tsan preset).
 ldm_add_test(test_concurrency

@@ -1,6 +1,8 @@
 // Compiled with -ffreestanding -fno-exceptions -fno-rtti -mgeneral-regs-only: proves the core
-// (generator, scheduler, estimator, application) needs no floating point, exceptions or RTTI.
+// (generator, scheduler, estimator, application, the static curve) needs no floating point,
+// exceptions or RTTI.
 #include "ldm/app.hpp"
+#include "ldm/curve.hpp"
 #include "ldm/planner.hpp"
 
 namespace {
@@ -24,6 +26,19 @@ ldm::hal::SpinLock lock;
 const ldm::Model model = ldm::make_model(ldm::ModelSpec{50'000'000, 700'000, 66'666'667, 100}).value();
 ldm::App<NullBridge, NullDog, ldm::hal::SpinLock> app{bridge, dog, lock, model, ldm::AppConfig{}};
 
+// A table built at compile time, as a board would keep it in flash.
+constexpr ldm::CurvePoint kPoints[] = {{ldm::Duty::from_centi_pct(-4000), ldm::PositionNm{-24'000'000}},
+                                       {ldm::Duty::from_centi_pct(0), ldm::PositionNm{0}},
+                                       {ldm::Duty::from_centi_pct(1500), ldm::PositionNm{9'500'000}},
+                                       {ldm::Duty::from_centi_pct(4000), ldm::PositionNm{23'000'000}}};
+constexpr ldm::Curve kCurve = ldm::make_curve(kPoints).value();
+ldm::AppConfig curve_config() {
+  ldm::AppConfig c;
+  c.curve = &kCurve;
+  return c;
+}
+ldm::App<NullBridge, NullDog, ldm::hal::SpinLock> curve_app{bridge, dog, lock, model, curve_config()};
+
 }  // namespace
 
 extern "C" void ldm_check_app_tick() {
@@ -37,4 +52,16 @@ extern "C" int ldm_check_app_move(int target_nm) {
 }
 extern "C" int ldm_check_plan(int target_nm) {
   return ldm::plan_optimal(model, ldm::State{}, ldm::PositionNm{target_nm}, ldm::Duty::full()).ok() ? 1 : 0;
+}
+extern "C" void ldm_check_curve_app_tick() {
+  curve_app.on_tick();
+  curve_app.poll();
+}
+extern "C" int ldm_check_curve_plan(int target_nm) {
+  return ldm::plan_on_curve(model, kCurve, ldm::State{}, ldm::PositionNm{target_nm}, ldm::Duty::full()).ok()
+             ? 1
+             : 0;
+}
+extern "C" int ldm_check_curve_make(const ldm::CurvePoint* points, unsigned n) {
+  return ldm::make_curve(std::span<const ldm::CurvePoint>{points, n}).ok() ? 1 : 0;
 }

@@ -5,12 +5,16 @@
 // moves from rest and retargets from moving states: a grid over the edges plus seeded random
 // plans; and moves from coasting states on undamped and lightly damped plants (a full stroke cut,
 // then the bridge off for a while), where the plan brakes first when no one-reversal move exists.
+// With a static curve (curve.hpp), a 16-point table on the default plant's model: plan_on_curve's
+// plans from rest across the stroke and from moving states, the curve's own work before the
+// generator starts, and the lookups (the forward one is what a stage change adds to the tick).
 // Prints one `figure NAME VALUE UNIT (limit LIMIT)` line per checked figure; fails over any limit,
 // on any refused plan, when the probed run disagrees with the plain one and when no coasting start
 // needed braking.
 #include <cstdint>
 
 #include "board.hpp"
+#include "ldm/curve.hpp"
 #include "ldm/hal/cortexm/semihosting.hpp"
 #include "ldm/model.hpp"
 #include "ldm/planner.hpp"
@@ -43,6 +47,11 @@ constexpr std::uint32_t kStageBudget[kStages] = {500, 1'200, 14'000, 14'000, 3'5
 constexpr std::uint32_t kTrimsBudget = 24;      // trim solves in one plan
 constexpr std::uint32_t kStepBudget = 24;       // Model::step, the estimator's per-tick product
 constexpr std::uint32_t kModelBudget = 80'000;  // make_model, once per calibration
+// With a curve: the curve's work in a plan before the generator's frame (three inverse lookups and
+// the chord), and one lookup each way.
+constexpr std::uint32_t kCurvePrepBudget = 2'500;
+constexpr std::uint32_t kCurveRestBudget = 100;  // Curve::rest_nm, the estimator's at a stage change
+constexpr std::uint32_t kCurveHoldBudget = 800;  // Curve::hold_q16
 
 std::uint32_t g_overhead = 0;
 bool g_ok = true;
@@ -249,6 +258,95 @@ void sweep_plant(Sweep& sw, const ModelSpec& spec, const std::int32_t (*moves)[2
       plan_pair(sw, made.value(), Duty::from_q16(limits[l]), moves[i][0], moves[i][1]);
 }
 
+// The curve's budgets: plans through plan_on_curve (whole, and up to the generator's frame), and the
+// lookups.
+struct CurveProbe {
+  std::uint32_t frame_at = 0;
+  bool seen = false;
+  void enter(PlanStage s) {
+    if (s == PlanStage::frame && !seen) {
+      asm volatile("" ::: "memory");
+      frame_at = Counter::now();
+      asm volatile("" ::: "memory");
+      seen = true;
+    }
+  }
+  void leave(PlanStage) {}
+};
+struct CurveBudget {
+  std::uint32_t plans = 0, refusals = 0;
+  std::uint32_t plan_worst = 0, prep_worst = 0, rest_worst = 0, hold_worst = 0;
+};
+
+// Out of line: its locals stay out of main's frame, whose offsets the figures above would see.
+[[gnu::noinline]] CurveBudget curve_budget() {
+  CurveBudget out;
+  const Model m = make_model(ModelSpec{41'265'760, 829'000, 66'666'667, 100}).value();
+  const Duty limit = Duty::from_centi_pct(5797);
+  // x = G u (1 - 0.9 u^2) at 16 duties over +-35 %: the gain falls by 11 % toward the ends.
+  CurvePoint pts[16];
+  for (int i = 0; i < 16; ++i) {
+    const std::int64_t u = -22'938 + i * 3'058;  // Q16
+    const std::int64_t lin = fx::div_round(std::int64_t{66'666'667} * u, 65'536);
+    const std::int64_t x = lin - fx::div_round(lin * 9 * u * u, std::int64_t{10} << 32);
+    pts[i] =
+        CurvePoint{Duty::from_q16(static_cast<std::int32_t>(u)), PositionNm{static_cast<std::int32_t>(x)}};
+  }
+  const auto made = make_curve(pts);
+  if (!made.ok()) {
+    ++out.refusals;
+    return out;
+  }
+  const Curve& c = made.value();
+  const std::int32_t reach = pts[15].rest.nm();
+  for (std::int32_t a = -900; a <= 900; a += 150)
+    for (std::int32_t b = -900; b <= 900; b += 225) {
+      if (a == b) continue;
+      const std::int32_t from = static_cast<std::int32_t>(std::int64_t{reach} * a / 1000);
+      const PositionNm to{static_cast<std::int32_t>(std::int64_t{reach} * b / 1000)};
+      const State rest{c.rest_nm(Duty::from_q16(static_cast<std::int32_t>(c.hold_q16(from)))), 0};
+      // From rest, and moving toward the target (v / w a third of the move).
+      const State moving{rest.x_nm, (to.nm() - rest.x_nm) / 3};
+      for (const State& start : {rest, moving}) {
+        Expected<OptimalPlan, PlanError> plan =
+            Expected<OptimalPlan, PlanError>::failure(PlanError::duty_limit_invalid);
+        CurveProbe probe;
+        const std::uint32_t t0 = Counter::now();
+        asm volatile("" ::: "memory");
+        plan = plan_on_curve(m, c, start, to, limit, probe);
+        asm volatile("" ::: "memory");
+        const std::uint32_t t1 = Counter::now();
+        ++out.plans;
+        if (!plan.ok()) {
+          if (start.y_nm == 0 || plan.error() != PlanError::no_trim_solution) ++out.refusals;
+          continue;
+        }
+        const std::uint32_t n = t1 - t0 > g_overhead ? t1 - t0 - g_overhead : 0;
+        const std::uint32_t prep = probe.frame_at - t0 > g_overhead ? probe.frame_at - t0 - g_overhead : 0;
+        if (n > out.plan_worst) out.plan_worst = n;
+        if (prep > out.prep_worst) out.prep_worst = prep;
+      }
+    }
+  volatile std::int32_t in = 0;
+  for (std::int32_t q = -65'536; q <= 65'536; q += 4'099) {
+    in = q;
+    std::int32_t r = 0;
+    const std::uint32_t n = count([&] {
+      r = c.rest_nm(Duty::from_q16(in));
+      asm volatile("" : : "r"(r));
+    });
+    if (n > out.rest_worst) out.rest_worst = n;
+    in = r + 12'345;
+    std::int64_t h = 0;
+    const std::uint32_t k = count([&] {
+      h = c.hold_q16(in);
+      asm volatile("" : : "r"(h) : "memory");
+    });
+    if (k > out.hold_worst) out.hold_worst = k;
+  }
+  return out;
+}
+
 void print_case(const char* what, const Worst& w) {
   sh::write("  ");
   sh::write(what);
@@ -384,6 +482,8 @@ int main() {
     }
   }
 
+  const CurveBudget curve = curve_budget();
+
   sh::write("test_planner_budget on ");
   sh::write(board::kName);
   sh::write(": ");
@@ -415,6 +515,14 @@ int main() {
   figure("planner_probe_mismatches", sw.mismatches, "plans", 0);
   figure("model_step_instructions", step_worst, "instructions", kStepBudget);
   figure("model_build_worst_instructions", model_worst, "instructions", kModelBudget);
+  sh::write("  with a 16-point curve: ");
+  sh::write_dec(curve.plans);
+  sh::write(" plans\n");
+  figure("planner_curve_worst_instructions", curve.plan_worst, "instructions", kPlanBudget);
+  figure("planner_curve_prep_worst_instructions", curve.prep_worst, "instructions", kCurvePrepBudget);
+  figure("planner_curve_refusals", curve.refusals, "plans", 0);
+  figure("curve_rest_worst_instructions", curve.rest_worst, "instructions", kCurveRestBudget);
+  figure("curve_hold_worst_instructions", curve.hold_worst, "instructions", kCurveHoldBudget);
   print_case("worst plan", sw.worst[0]);
   print_case("worst coasting plan", sw.worst[1]);
   print_case("worst of the hardest sweep cases", sw.worst[2]);

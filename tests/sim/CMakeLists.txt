@@ -24,3 +24,8 @@ ldm_add_test(test_identify SOURCES sim_cli.cpp test_identify.cpp
   LIBS ldm_identify ldm_sim ldm_plant_file nlohmann_json::nlohmann_json)
 target_compile_definitions(test_identify PRIVATE LDM_SIM_EXE="$<TARGET_FILE:ldm-sim>")
 add_dependencies(test_identify ldm-sim)
+
+# The static duty-to-position curve through the simulator's closed loop (sim::run): a plant with a
+# hardening spring and a falling force constant, the linear gain against a table measured from it;
+# the host plant's stroke-dependent terms and the run's refusal of bad tables.
+ldm_add_test(test_curve_moves SOURCES test_curve_moves.cpp LIBS ldm_sim ldm_plant ldm_analysis)

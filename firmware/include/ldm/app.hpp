@@ -10,6 +10,7 @@
 #include <span>
 
 #include "ldm/command.hpp"
+#include "ldm/curve.hpp"
 #include "ldm/estimator.hpp"
 #include "ldm/hal/bridge.hpp"
 #include "ldm/hal/lock.hpp"
@@ -38,6 +39,12 @@ struct AppConfig {
   // Ticks a driver with a sleep pin needs after enable before it drives (DRV8876 nSLEEP: about
   // 1 ms); a move from idle starts that much later, and the bridge is enabled at duty 0 first.
   Ticks wake{0};
+  // The drive's static duty-to-position curve (curve.hpp), or nullptr for the model's linear
+  // gain. It must outlive the App and not change (both contexts read it). With one, every place
+  // the App turns a position into a duty or back uses it: the estimator's and the prediction's
+  // rests, the hold of every move (the optimal one plans with the curve's chord gain,
+  // plan_on_curve), the target of an uploaded profile, rest_nm() and hold_duty().
+  const Curve* curve = nullptr;
 };
 
 // Why the firmware started: a power-on (or reset pin) starts idle; a reset by the watchdog or
@@ -85,7 +92,7 @@ class App {
   App(Bridge& bridge, Dog& dog, Lock& lock, const Model& model, const AppConfig& config, State initial = {})
       : model_{model},
         sched_{bridge, lock, config.limit, config.wake},
-        est_{model, initial},
+        est_{model, initial, config.curve},
         dog_{dog},
         lead_{config.lead.count()},
         lead_and_wake_{config.lead.count() + config.wake.count()} {}
@@ -99,8 +106,24 @@ class App {
     dog_.start();
   }
   // For a simulation that starts at rest at the initial state: holds it with `hold` from the
-  // first tick, as if it had been held before.
+  // first tick, as if it had been held before (hold_duty(initial) is the App's own).
   void hold_from_start(Duty hold) { sched_.submit_asap(single_stage(hold)); }
+
+  // Any context: the rest position duty `d` holds, by the App's calibration: the curve's
+  // (Curve::rest_nm) when it has one, else the model's gain (Model::rest_nm).
+  std::int32_t rest_nm(Duty d) const {
+    const Curve* curve = est_.curve();
+    return curve != nullptr ? curve->rest_nm(d) : model_.rest_nm(d);
+  }
+  // Any context: the Q16 duty that holds `target`, the hold every move to it plans: the curve's
+  // inverse (Curve::hold_q16) or target / gain, rounded to nearest; target_not_holdable when it is
+  // not strictly within the limit.
+  Expected<Duty, PlanError> hold_duty(PositionNm target) const {
+    const std::int64_t q16 = hold_q16_of(target);
+    if (fx::abs64(q16) >= sched_.limit().q16())
+      return Expected<Duty, PlanError>::failure(PlanError::target_not_holdable);
+    return Duty::from_q16(static_cast<std::int32_t>(q16));
+  }
 
   // Any context: the safe state at once (bridge off, latched with `reason`), for a transport's
   // watchdog or an e-stop frame seen in its receive interrupt. The producer still queues its
@@ -295,7 +318,8 @@ class App {
       return;
     }
     const State at_start =
-        predict(model_, r.state, playing, static_cast<std::uint32_t>(r.start.since(r.next)), sched_.limit());
+        predict(model_, r.state, playing, static_cast<std::uint32_t>(r.start.since(r.next)), sched_.limit(),
+                est_.curve());
     Profile profile;
     PositionNm target = command.target;
     if (command.kind == CommandKind::play) {
@@ -309,7 +333,7 @@ class App {
         uploads_.drop_front();
       }
       profile = last_upload_.stages;
-      target = PositionNm{model_.rest_nm(profile.hold_duty().clamped(sched_.limit()))};
+      target = PositionNm{rest_nm(profile.hold_duty().clamped(sched_.limit()))};
     } else {
       const auto built = build_move(command, at_start);
       if (!built.ok()) return refuse_in_main(r, Reject::plan_failed, built.error());
@@ -328,14 +352,15 @@ class App {
   Expected<Profile, PlanError> build_move(const Command& c, State at_start) const {
     using R = Expected<Profile, PlanError>;
     const Duty limit = sched_.limit();
+    const Curve* curve = est_.curve();
     if (c.profile == MoveProfile::optimal) {
-      const auto p = plan_optimal(model_, at_start, c.target, limit);
+      planner::NoProbe probe;
+      const auto p = plan_move(model_, curve, at_start, c.target, limit, probe);
       if (!p.ok()) return R::failure(p.error());
       return p.value().profile;
     }
     // The paper's kinds: the limit toward the target, with the caller's timings.
-    const std::int64_t hold_q16 =
-        fx::div_round(std::int64_t{c.target.nm()} * Duty::kOne, model_.spec().gain_nm_per_duty);
+    const std::int64_t hold_q16 = hold_q16_of(c.target);
     if (fx::abs64(hold_q16) >= limit.q16()) return R::failure(PlanError::target_not_holdable);
     const Duty hold = Duty::from_q16(static_cast<std::int32_t>(hold_q16));
     const Duty drive = c.target.nm() >= at_start.x_nm ? limit : -limit;
@@ -347,6 +372,13 @@ class App {
       case MoveProfile::optimal: break;
     }
     return R::failure(PlanError::duty_limit_invalid);
+  }
+
+  // The hold of a target before the limit's check: the curve's, or target / gain.
+  std::int64_t hold_q16_of(PositionNm target) const {
+    const Curve* curve = est_.curve();
+    if (curve != nullptr) return curve->hold_q16(target.nm());
+    return fx::div_round(std::int64_t{target.nm()} * Duty::kOne, model_.spec().gain_nm_per_duty);
   }
 
   void count_refusal(Reject why, PlanError e) {

@@ -2,6 +2,7 @@
 // tick, so a new target can be planned from the moving state.
 #pragma once
 
+#include "ldm/curve.hpp"
 #include "ldm/model.hpp"
 #include "ldm/units.hpp"
 
@@ -9,20 +10,29 @@ namespace ldm {
 
 class Estimator {
  public:
-  constexpr explicit Estimator(const Model& model, State initial = {}) : model_{&model}, state_{initial} {}
+  // With a static curve (curve.hpp) each duty's rest is the curve's (Curve::rest_nm), the
+  // dynamics about it the model's; without one the model's gain (Model::rest_nm).
+  constexpr explicit Estimator(const Model& model, State initial = {}, const Curve* curve = nullptr)
+      : model_{&model},
+        curve_{curve},
+        state_{initial},
+        rest_nm_{curve != nullptr ? curve->rest_nm(Duty{}) : 0} {}
   // One tick under the duty that was applied during it (0 while the bridge is off).
   constexpr void advance(Duty applied) {
     if (applied != duty_) {  // the rest position changes only with the stage
       duty_ = applied;
-      rest_nm_ = model_->rest_nm(applied);
+      rest_nm_ = curve_ != nullptr ? curve_->rest_nm(applied) : model_->rest_nm(applied);
     }
     state_ = model_->step(state_, rest_nm_, 0);
   }
   constexpr State state() const { return state_; }
   constexpr void reset(State s) { state_ = s; }
+  // The curve the rests come from (nullptr: the model's gain); constant after construction.
+  constexpr const Curve* curve() const { return curve_; }
 
  private:
   const Model* model_;
+  const Curve* curve_;
   State state_;
   Duty duty_{};
   std::int32_t rest_nm_ = 0;

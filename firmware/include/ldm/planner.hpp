@@ -67,6 +67,7 @@
 
 #include <cstdint>
 
+#include "ldm/curve.hpp"
 #include "ldm/expected.hpp"
 #include "ldm/fixed.hpp"
 #include "ldm/model.hpp"
@@ -147,6 +148,58 @@ constexpr OneReversal one_reversal(const Model& m, const Frame& f, const Gamma& 
   return out;
 }
 
+// The move from `start` to rest with the Q16 hold `hold_q16`, for plan_optimal and plan_on_curve,
+// which have checked the limit, the start's range and |hold_q16| < limit. The plan's goal_nm is
+// the rest of the hold: the curve's when there is one (it plays no part in the plan).
+template <class Probe>
+constexpr Expected<OptimalPlan, PlanError> plan_to_hold(const Model& m, State start, std::int64_t hold_q16,
+                                                        Duty limit, const Curve* curve, Probe& probe) {
+  using R = Expected<OptimalPlan, PlanError>;
+  // One way out for every refusal (each builds an empty plan).
+  PlanError error = PlanError::no_trim_solution;
+  const Duty hold = Duty::from_q16(static_cast<std::int32_t>(hold_q16));
+  const std::int32_t goal_nm = curve != nullptr ? curve->rest_nm(hold) : m.rest_nm(hold);
+  probe.enter(PlanStage::frame);
+  Frame f = make_frame(m, start, hold_q16, limit);
+  const Gamma g = make_gamma(m);
+  const std::int64_t good = good_enough(m, g);
+  probe.leave(PlanStage::frame);
+  // Already at rest on the goal, within what a plan could do better: just hold.
+  if (fx::abs64(f.e0.x_nm) + fx::abs64(f.e0.y_nm) <= at_goal_tolerance(m, f.shift)) {
+    OptimalPlan plan;
+    plan.hold = hold;
+    plan.goal_nm = goal_nm;
+    plan.profile.push(hold, Ticks{0});
+    return plan;
+  }
+  // The one-reversal move, after braking arcs when there is none from where the coil is.
+  Braked pre;
+  for (;;) {
+    const OneReversal r = one_reversal(m, f, g, good, probe);
+    error = PlanError::move_too_long;
+    if (r.outcome == Outcome::too_long) break;
+    error = PlanError::no_trim_solution;
+    if (r.outcome == Outcome::found) {
+      probe.enter(PlanStage::profile);
+      const OptimalPlan plan = make_plan(r.a, limit, hold, goal_nm, r.found, pre);
+      probe.leave(PlanStage::profile);
+      if (plan.profile[plan.profile.size() - 1].length.count() == 0) return plan;
+      break;  // more stages than a profile holds
+    }
+    if (pre.count == kMaxBrakingArcs) break;
+    probe.enter(PlanStage::braking);
+    const BrakeArc b = brake_arc(m, f, f.e0);
+    probe.leave(PlanStage::braking);
+    error = PlanError::move_too_long;
+    if (!b.ok) break;
+    pre.sign[pre.count] = static_cast<std::int8_t>(b.drive);
+    pre.length[pre.count++] = b.ticks;
+    pre.ticks += b.ticks;
+    f.e0 = b.end;
+  }
+  return R::failure(error);
+}
+
 }  // namespace planner
 
 // Plans the move from `start` (any state, moving or at rest) to rest at `target` with
@@ -161,13 +214,59 @@ constexpr OneReversal one_reversal(const Model& m, const Frame& f, const Gamma& 
 // (at most 2 x 16 steps) and one advance. `probe` sees each stage start and end
 // (planner::NoProbe: nothing).
 template <class Probe>
+constexpr Expected<OptimalPlan, PlanError> plan_move(const Model& m, const Curve* curve, State start,
+                                                     PositionNm target, Duty limit, Probe& probe);
+
+template <class Probe>
 constexpr Expected<OptimalPlan, PlanError> plan_optimal(const Model& m, State start, PositionNm target,
                                                         Duty limit, Probe& probe) {
-  using R = Expected<OptimalPlan, PlanError>;
-  using planner::Outcome;
-  using planner::PlanStage;
+  return plan_move(m, nullptr, start, target, limit, probe);
+}
+
+constexpr Expected<OptimalPlan, PlanError> plan_optimal(const Model& m, State start, PositionNm target,
+                                                        Duty limit) {
+  planner::NoProbe probe;
+  return plan_optimal(m, start, target, limit, probe);
+}
+
+namespace planner {
+
+// plan_on_curve's map of the start onto the line of the model's gain (see there), for a holdable
+// target and a start within +-2^30 nm: false when the mapped state leaves that range (or the start
+// needs more than 4 x full duty).
+constexpr bool map_onto_curve(const Model& m, const Curve& curve, State start, PositionNm target,
+                              State& out) {
   constexpr std::int32_t kStateLimit = 1 << 30;
-  // One way out for every refusal (each builds an empty plan).
+  constexpr std::int64_t kDutyReachQ30 = std::int64_t{4} << 30;  // |U0| <= 4 x full duty
+  const std::int64_t u0 = curve.duty_q30(start.x_nm);
+  if (fx::abs64(u0) > kDutyReachQ30) return false;
+  const std::int64_t u1 = curve.duty_q30(target.nm());  // |u1| < 2^30 (holdable)
+  const std::int64_t gain = m.spec().gain_nm_per_duty;  // <= 2^29
+  const std::size_t seg = curve.segment_of_rest(target.nm());
+  const std::int64_t du = u1 - u0;  // |du| < 5 x 2^30
+  // scale = G / chord gain in Q30: G (U1 - U0) / (x1 - x0), |G du| < 2^29 x 5 x 2^30 < 2^62.
+  const std::int64_t scale =
+      curve.segment_of_rest(start.x_nm) == seg || fx::abs64(du) < (std::int64_t{1} << Curve::kFineBits)
+          ? curve.segment_scale_q30(seg, gain)
+          : fx::div_round(gain * du, std::int64_t{target.nm()} - start.x_nm);
+  const std::int64_t x = curve_detail::round_shift<30>(gain * u0);  // |G u0| <= 2^61
+  // |y| scale < 2^62 when the bit lengths add up to at most 62; beyond, |y'| >= 2^30 anyway.
+  if (fx::bit_length(fx::magnitude(start.y_nm)) + fx::bit_length(fx::magnitude(scale)) > 62) return false;
+  const std::int64_t y = curve_detail::round_shift<30>(std::int64_t{start.y_nm} * scale);
+  if (x <= -kStateLimit || x >= kStateLimit || y <= -kStateLimit || y >= kStateLimit) return false;
+  out = State{static_cast<std::int32_t>(x), static_cast<std::int32_t>(y)};
+  return true;
+}
+
+}  // namespace planner
+
+// plan_optimal (curve == nullptr) or plan_on_curve: one call of the generator, so that an App,
+// which plans both ways, carries one copy of its code.
+template <class Probe>
+constexpr Expected<OptimalPlan, PlanError> plan_move(const Model& m, const Curve* curve, State start,
+                                                     PositionNm target, Duty limit, Probe& probe) {
+  using R = Expected<OptimalPlan, PlanError>;
+  constexpr std::int32_t kStateLimit = 1 << 30;
   PlanError error = PlanError::duty_limit_invalid;
   do {
     if (limit.q16() <= 0 || limit.q16() > Duty::kOne) break;
@@ -175,59 +274,57 @@ constexpr Expected<OptimalPlan, PlanError> plan_optimal(const Model& m, State st
     if (start.x_nm <= -kStateLimit || start.x_nm >= kStateLimit || start.y_nm <= -kStateLimit ||
         start.y_nm >= kStateLimit || target.nm() <= -kStateLimit || target.nm() >= kStateLimit)
       break;
-    const std::int64_t gain = m.spec().gain_nm_per_duty;
-    const std::int64_t hold_q16 = fx::div_round(std::int64_t{target.nm()} * Duty::kOne, gain);
+    const std::int64_t hold_q16 =
+        curve != nullptr ? curve->hold_q16(target.nm())
+                         : fx::div_round(std::int64_t{target.nm()} * Duty::kOne, m.spec().gain_nm_per_duty);
     error = PlanError::target_not_holdable;
     if (fx::abs64(hold_q16) >= limit.q16()) break;
-
-    const Duty hold = Duty::from_q16(static_cast<std::int32_t>(hold_q16));
-    const std::int32_t goal_nm = m.rest_nm(hold);
-    probe.enter(PlanStage::frame);
-    planner::Frame f = planner::make_frame(m, start, hold_q16, limit);
-    const planner::Gamma g = planner::make_gamma(m);
-    const std::int64_t good_enough = planner::good_enough(m, g);
-    probe.leave(PlanStage::frame);
-    // Already at rest on the goal, within what a plan could do better: just hold.
-    if (fx::abs64(f.e0.x_nm) + fx::abs64(f.e0.y_nm) <= planner::at_goal_tolerance(m, f.shift)) {
-      OptimalPlan plan;
-      plan.hold = hold;
-      plan.goal_nm = goal_nm;
-      plan.profile.push(hold, Ticks{0});
-      return plan;
-    }
-    // The one-reversal move, after braking arcs when there is none from where the coil is.
-    planner::Braked pre;
-    for (;;) {
-      const planner::OneReversal r = planner::one_reversal(m, f, g, good_enough, probe);
-      error = PlanError::move_too_long;
-      if (r.outcome == Outcome::too_long) break;
-      error = PlanError::no_trim_solution;
-      if (r.outcome == Outcome::found) {
-        probe.enter(PlanStage::profile);
-        const OptimalPlan plan = planner::make_plan(r.a, limit, hold, goal_nm, r.found, pre);
-        probe.leave(PlanStage::profile);
-        if (plan.profile[plan.profile.size() - 1].length.count() == 0) return plan;
-        break;  // more stages than a profile holds
-      }
-      if (pre.count == planner::kMaxBrakingArcs) break;
-      probe.enter(PlanStage::braking);
-      const planner::BrakeArc b = planner::brake_arc(m, f, f.e0);
-      probe.leave(PlanStage::braking);
-      error = PlanError::move_too_long;
-      if (!b.ok) break;
-      pre.sign[pre.count] = static_cast<std::int8_t>(b.drive);
-      pre.length[pre.count++] = b.ticks;
-      pre.ticks += b.ticks;
-      f.e0 = b.end;
-    }
+    State from = start;
+    error = PlanError::state_out_of_range;
+    if (curve != nullptr && !planner::map_onto_curve(m, *curve, start, target, from)) break;
+    return planner::plan_to_hold(m, from, hold_q16, limit, curve, probe);
   } while (false);
   return R::failure(error);
 }
 
-constexpr Expected<OptimalPlan, PlanError> plan_optimal(const Model& m, State start, PositionNm target,
-                                                        Duty limit) {
+// With a static curve (curve.hpp): the move from `start` to rest at `target`, planned on the
+// model's w and zeta with the curve's local gain, and held at the curve's duty for the target.
+//
+// The hold is h = curve.hold_q16(target) (|h| < limit, else target_not_holdable): the move ends
+// exactly on the curve's duty for the target, whatever the plant does between. The gain is the
+// chord's, Gc = (x1 - x0) / (U1 - U0) between the start x0 and the target x1 at the curve's duties
+// U0, U1 (duty_q30): the straight line through the start's and the target's points of the curve.
+// When the two lie on one segment, or the move spans less than a Q16 step of duty (where the
+// chord's rounding would show), it is the target's segment's gain (exact). The model's w and zeta
+// stay: the curve says where a duty holds the coil, not how fast it gets there.
+//
+// How: positions map onto the line of the model's gain G through the same duties, x' = G U(x)
+// (the start to G U0; the plan's goal is G h), velocities by the chord's factor, y' = y G / Gc
+// (`scale`, Q30). On the chord's line (rests x0 + (u - U0) Gc) that map is exact, and the linear
+// model's plan is invariant under it, so the generator (plan_to_hold) plans the move as it is: the
+// profile's duties and ticks are the move's. From rest (y = 0) the plan depends on U0 and h alone,
+// the move in the duty domain whatever the gain; the chord maps a moving start's velocity (a
+// retarget mid-move: on the bent plant of tests/sim/test_curve_moves.cpp, over 7 retargets, it
+// settled within 0.3 ms of the start's local slope or faster, up to 30 ms; the local slope is the
+// derivative of the map at the start, the chord its mean over the move). plan.goal_nm is the
+// curve's rest of h. The
+// plan's guarantees (above) hold in the mapped frame: its end errors are those of a model of gain
+// G, times Gc / G in nm.
+//
+// Refusals as plan_optimal's, and state_out_of_range also for a start the curve holds only beyond
+// 4 x full duty (|U0| > 4) or whose mapped state leaves +-2^30 nm. Work: plan_optimal's, plus three
+// inverse lookups and the chord (four 64-bit divisions, five binary searches over the points;
+// tests/qemu/test_planner_budget.cpp counts them).
+template <class Probe>
+constexpr Expected<OptimalPlan, PlanError> plan_on_curve(const Model& m, const Curve& curve, State start,
+                                                         PositionNm target, Duty limit, Probe& probe) {
+  return plan_move(m, &curve, start, target, limit, probe);
+}
+
+constexpr Expected<OptimalPlan, PlanError> plan_on_curve(const Model& m, const Curve& curve, State start,
+                                                         PositionNm target, Duty limit) {
   planner::NoProbe probe;
-  return plan_optimal(m, start, target, limit, probe);
+  return plan_on_curve(m, curve, start, target, limit, probe);
 }
 
 }  // namespace ldm

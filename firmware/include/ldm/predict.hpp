@@ -4,6 +4,7 @@
 
 #include <cstdint>
 
+#include "ldm/curve.hpp"
 #include "ldm/model.hpp"
 #include "ldm/profile.hpp"
 #include "ldm/units.hpp"
@@ -12,12 +13,18 @@ namespace ldm {
 
 // State `ticks` ticks after `s` (the state after the tick `pb.cursor` describes) while `pb`
 // plays on, each duty clamped to `limit`; with the bridge off, the free response. The same
-// duties, tick by tick, as the scheduler plays; at most one advance per stage.
-constexpr State predict(const Model& m, State s, const Playback& pb, std::uint32_t ticks, Duty limit) {
-  if (!pb.running || pb.profile.empty()) return m.advance(s, 0, ticks);
+// duties, tick by tick, as the scheduler plays; at most one advance per stage. The rests are the
+// estimator's: the curve's when there is one (Curve::rest_nm), else the model's gain.
+constexpr State predict(const Model& m, State s, const Playback& pb, std::uint32_t ticks, Duty limit,
+                        const Curve* curve = nullptr) {
+  if (!pb.running || pb.profile.empty())
+    return m.advance(s, curve != nullptr ? curve->rest_nm(Duty{}) : 0, ticks);
   const Profile& p = pb.profile;
   Cursor c = pb.cursor;
-  const auto rest = [&](const Cursor& at) { return m.rest_nm(p[at.stage].duty.clamped(limit)); };
+  const auto rest = [&](const Cursor& at) {
+    const Duty d = p[at.stage].duty.clamped(limit);
+    return curve != nullptr ? curve->rest_nm(d) : m.rest_nm(d);
+  };
   while (ticks > 0) {
     if (p.in_hold(c)) return m.advance(s, rest(c), ticks);
     if (c.remaining == 0) {  // the next tick enters the next stage

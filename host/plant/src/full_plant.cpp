@@ -84,6 +84,7 @@ class FullPlant final : public Plant {
   FullPlant(const PlantParams& params, const FullModelOptions& options)
       : p_(params),
         options_(options),
+        linear_(params.linear_in_x()),
         instant_current_(params.inductance_h == 0.0),
         max_step_s_(0.25 / params.natural_frequency_rad_s()) {
     // The tolerance is given for position; velocity and current get the values that correspond
@@ -300,29 +301,36 @@ class FullPlant final : public Plant {
     return -1.0;
   }
 
-  // m x'' = Kf i - c v - k x - friction,  L di/dt = Vcoil - R i - Ke v.
+  // m x'' = Kf(x) i - c v - k x - k3 x^3 - friction,  L di/dt = Vcoil - R i - Ke(x) v (plant.hpp;
+  // Kf, Ke and k x when linear in x).
   State derivative(const State& y, const Mode& mode, double coil_v) const {
     const double i_a = current_a(y, coil_v);
     const double di_a_per_s =
-        instant_current_
-            ? 0.0
-            : (coil_v - p_.resistance_ohm * i_a - p_.back_emf_v_s_per_m * y[kV]) / p_.inductance_h;
+        instant_current_ ? 0.0
+                         : (coil_v - p_.resistance_ohm * i_a - back_emf(y[kX]) * y[kV]) / p_.inductance_h;
     if (mode.contact != Contact::sliding) return {0.0, 0.0, di_a_per_s};
-    const double force_n = p_.force_constant_n_per_a * i_a - p_.damping_ns_per_m * y[kV] -
-                           p_.stiffness_n_per_m * y[kX] - mode.direction * p_.friction_n;
+    const double force_n = force_constant(y[kX]) * i_a - p_.damping_ns_per_m * y[kV] - spring_n(y[kX]) -
+                           mode.direction * p_.friction_n;
     return {y[kV], force_n / p_.mass_kg, di_a_per_s};
   }
 
   // Without inductance the current follows the voltage at once: i = (Vcoil - Ke v) / R.
   double current_a(const State& y, double coil_v) const {
     if (!instant_current_) return y[kI];
-    return (coil_v - p_.back_emf_v_s_per_m * y[kV]) / p_.resistance_ohm;
+    return (coil_v - back_emf(y[kX]) * y[kV]) / p_.resistance_ohm;
   }
 
   // The net force other than friction on a coil at rest: what static friction must hold.
   double drive_force_n(const State& y, double coil_v) const {
-    return p_.force_constant_n_per_a * current_a(y, coil_v) - p_.stiffness_n_per_m * y[kX];
+    return force_constant(y[kX]) * current_a(y, coil_v) - spring_n(y[kX]);
   }
+
+  // The stroke-dependent terms (PlantParams), the constants themselves when linear in x.
+  double force_constant(double x_m) const {
+    return linear_ ? p_.force_constant_n_per_a : p_.force_constant_at(x_m);
+  }
+  double back_emf(double x_m) const { return linear_ ? p_.back_emf_v_s_per_m : p_.back_emf_at(x_m); }
+  double spring_n(double x_m) const { return linear_ ? p_.stiffness_n_per_m * x_m : p_.spring_force_n(x_m); }
 
   // The largest local error relative to its tolerance: accept the step when <= 1.
   double error_norm(const State& y0, const detail::DormandPrinceStep<3>& step) const {
@@ -338,6 +346,7 @@ class FullPlant final : public Plant {
 
   PlantParams p_;
   FullModelOptions options_;
+  bool linear_;           // no cubic spring, no falling force constant
   bool instant_current_;  // this step's current is algebraic, not a state (coil_model)
   double max_step_s_;     // a fraction of the natural period, so no event hides inside a step
   State abs_tol_{};

@@ -4,6 +4,7 @@
 // the paper's equations describe, and the firmware's planner is judged against it.
 #include <cmath>
 #include <memory>
+#include <stdexcept>
 
 #include "ldm/host/plant.hpp"
 #include "plant_checks.hpp"
@@ -113,6 +114,10 @@ class IdealPlant final : public Plant {
 
 std::unique_ptr<Plant> make_ideal_plant(const PlantParams& params) {
   detail::require_valid(params);
+  // Inductance, back-EMF and friction only shape the motion, which is this model's point to
+  // leave out; the stroke-dependent terms move the rests themselves, so ignoring them would judge
+  // the firmware against the wrong plant.
+  if (const auto message = params.ideal_refusal()) throw std::invalid_argument("ideal plant: " + *message);
   return std::make_unique<IdealPlant>(params);
 }
 

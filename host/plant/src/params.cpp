@@ -1,4 +1,5 @@
 // PlantParams: the quantities derived from the physical parameters, and their validation.
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 
@@ -27,6 +28,43 @@ std::optional<std::string> require_non_negative(const char* name, double value, 
 }  // namespace
 
 double PlantParams::natural_frequency_rad_s() const { return std::sqrt(stiffness_n_per_m / mass_kg); }
+
+bool PlantParams::linear_in_x() const {
+  return cubic_stiffness_n_per_m3 == 0.0 && force_constant_falloff == 0.0;
+}
+
+namespace {
+// 1 - a (x / x_ref)^2; exactly 1 without a falloff (x_ref may then be 0).
+double falloff_factor(const PlantParams& p, double x_m) {
+  if (p.force_constant_falloff == 0.0) return 1.0;
+  const double r = x_m / p.force_constant_falloff_m;
+  return 1.0 - p.force_constant_falloff * r * r;
+}
+}  // namespace
+
+double PlantParams::force_constant_at(double x_m) const {
+  return force_constant_falloff == 0.0 ? force_constant_n_per_a
+                                       : force_constant_n_per_a * falloff_factor(*this, x_m);
+}
+
+double PlantParams::back_emf_at(double x_m) const {
+  return force_constant_falloff == 0.0 ? back_emf_v_s_per_m : back_emf_v_s_per_m * falloff_factor(*this, x_m);
+}
+
+double PlantParams::spring_force_n(double x_m) const {
+  if (cubic_stiffness_n_per_m3 == 0.0) return stiffness_n_per_m * x_m;
+  return stiffness_n_per_m * x_m + cubic_stiffness_n_per_m3 * x_m * x_m * x_m;
+}
+
+std::optional<std::string> PlantParams::ideal_refusal() const {
+  if (cubic_stiffness_n_per_m3 != 0.0)
+    return "the cubic spring (" + format_value(cubic_stiffness_n_per_m3) +
+           " N/m^3) needs the full model: the ideal model is linear in x";
+  if (force_constant_falloff != 0.0)
+    return "the falling force constant (falloff " + format_value(force_constant_falloff) +
+           ") needs the full model: the ideal model is linear in x";
+  return std::nullopt;
+}
 
 double PlantParams::damping_ratio() const {
   return damping_ns_per_m / (2.0 * std::sqrt(stiffness_n_per_m * mass_kg));
@@ -71,6 +109,22 @@ std::optional<std::string> PlantParams::validate() const {
   if (!(stop_low_m < stop_high_m)) {
     return "stop_low must be < stop_high (got " + format_value(stop_low_m) +
            " m >= " + format_value(stop_high_m) + " m)";
+  }
+  if (auto message = require_non_negative("cubic stiffness", cubic_stiffness_n_per_m3, "N/m^3"))
+    return message;
+  if (!(std::isfinite(force_constant_falloff) && force_constant_falloff >= 0.0 &&
+        force_constant_falloff < 1.0))
+    return "force constant falloff must be in [0, 1) (got " + format_value(force_constant_falloff) + ")";
+  if (force_constant_falloff > 0.0) {
+    if (auto message = require_positive("force constant falloff distance", force_constant_falloff_m, "m"))
+      return message;
+    // Kf(x) > 0 over the stroke: a (x / x_ref)^2 < 1 at the farther stop.
+    const double reach_m = std::max(std::fabs(stop_low_m), std::fabs(stop_high_m));
+    if (!(falloff_factor(*this, reach_m) > 0.0))
+      return "the force constant falls to 0 within the stroke (falloff " +
+             format_value(force_constant_falloff) + " at " + format_value(force_constant_falloff_m) +
+             " m reaches 1 before the stop at " + format_value(reach_m) +
+             " m): narrow the stops or lower the falloff";
   }
   return std::nullopt;
 }

@@ -55,11 +55,22 @@ Command command_for(const RunConfig& c, double target_m) {
   return cmd;
 }
 
+PositionNm to_position(double metres) {
+  return PositionNm{static_cast<std::int32_t>(std::lround(metres * 1e9))};
+}
+
+// The duty that holds target_m by the firmware's calibration (the curve's, or the model's gain),
+// as a fraction, unrounded by the limit (for messages).
+double hold_fraction(const RunConfig& c, const Curve* curve, double target_m) {
+  if (curve == nullptr) return target_m / c.plant.gain_m_per_duty();
+  return static_cast<double>(curve->hold_q16(to_position(target_m).nm())) / Duty::kOne;
+}
+
 // One line naming why the application refused a move of the run.
-std::string refusal_text(const RunConfig& c, const Refusal& r, double target_m) {
+std::string refusal_text(const RunConfig& c, const Curve* curve, const Refusal& r, double target_m) {
   if (r.reason != Reject::plan_failed) return std::string{"move refused: "} + to_string(r.reason);
   if (r.plan_error == PlanError::target_not_holdable) {
-    const double hold = target_m / c.plant.gain_m_per_duty();
+    const double hold = hold_fraction(c, curve, target_m);
     return "target " + fmt(target_m * 1e3) + " mm needs a hold duty of " + fmt(hold * 100) +
            " %, beyond the duty limit of " + fmt(c.duty_max * 100) + " %";
   }
@@ -73,11 +84,15 @@ std::string refusal_text(const RunConfig& c, const Refusal& r, double target_m) 
 // grid. Its stages are a convex combination of the plan's (the amplitudes are positive and sum
 // to 1), so every duty stays within the limit; the Q16 rounding to nearest cannot cross the
 // limit either (an integer in Q16). Empty string, or the reason it cannot be played.
-std::string shaped_profile(const RunConfig& c, const Model& model, State start, Duty hold_before,
-                           double target_m, Profile& out, RunResult& r) {
+std::string shaped_profile(const RunConfig& c, const Model& model, const Curve* curve, State start,
+                           Duty hold_before, double target_m, Profile& out, RunResult& r) {
   const ModelSpec& spec = model.spec();
-  const auto plan = plan_optimal(
-      model, start, PositionNm{static_cast<std::int32_t>(std::lround(target_m * 1e9))}, to_duty(c.duty_max));
+  // With a curve, the move the App would plan (its chord gain and the curve's hold).
+  const auto plan =
+      curve != nullptr
+          ? plan_on_curve(model, *curve, start, to_position(target_m), to_duty(c.duty_max))
+          : plan_optimal(model, start, PositionNm{static_cast<std::int32_t>(std::lround(target_m * 1e9))},
+                         to_duty(c.duty_max));
   if (!plan.ok()) return std::string{"optimal profile to shape: "} + to_string(plan.error());
   r.shaper_omega_rad_s = spec.omega_urad_s * 1e-6;
   r.shaper_zeta = spec.zeta_ppm * 1e-6;
@@ -118,9 +133,12 @@ std::string shaped_profile(const RunConfig& c, const Model& model, State start, 
 // planner for the firmware's model (w, zeta and gain as the firmware holds them) and the run's
 // uncertainty set. The planner is deterministic, so one plan serves every run with the same
 // request (ldm-sim robustness replays one calibration on many true plants): plans are kept per
-// request. Empty string, or the reason; bad_input tells the two exits apart.
-std::string robust_profile(const RunConfig& c, const Model& model, double start_m, double target_m,
-                           Profile& out, RunResult& r, bool& bad_input) {
+// request. Empty string, or the reason; bad_input tells the two exits apart. With a curve, the
+// request is the move mapped as plan_on_curve maps it: onto the line of the model's gain through
+// the curve's duties of the start and the target (the planner's linear model is invariant under
+// that scaling), so the profile ends on the curve's hold with the chord's gain.
+std::string robust_profile(const RunConfig& c, const Model& model, const Curve* curve, double start_m,
+                           double target_m, Profile& out, RunResult& r, bool& bad_input) {
   const ModelSpec& spec = model.spec();
   robust::RobustRequest rq;
   rq.omega_rad_s = spec.omega_urad_s * 1e-6;
@@ -132,6 +150,17 @@ std::string robust_profile(const RunConfig& c, const Model& model, double start_
   rq.tick_s = c.tick_s;
   rq.start_m = start_m;
   rq.target_m = target_m;
+  if (curve != nullptr) {
+    const double hold = hold_fraction(c, curve, target_m);
+    if (!(std::fabs(hold) < c.duty_max)) {
+      bad_input = true;
+      return "--profile robust: target " + fmt(target_m * 1e3) + " mm needs a hold duty of " +
+             fmt(hold * 100) + " %, beyond the duty limit of " + fmt(c.duty_max * 100) + " %";
+    }
+    const double u0 = static_cast<double>(curve->duty_q30(to_position(start_m).nm())) / (1ll << 30);
+    rq.start_m = rq.gain_m_per_duty * u0;
+    rq.target_m = rq.gain_m_per_duty * hold;
+  }
   rq.max_stages = Profile::kCapacity;
   static std::mutex mutex;
   static std::vector<std::pair<robust::RobustRequest, robust::RobustPlan>> plans;
@@ -185,7 +214,71 @@ host::PlantParams scaled_plant(const host::PlantParams& plant, const TrueScale& 
 
 bool needs_full_model(const RunConfig& c) {
   return c.plant.inductance_h != 0.0 || c.plant.back_emf_v_s_per_m != 0.0 || c.plant.friction_n != 0.0 ||
-         c.pwm_model == host::PwmModel::switching;
+         c.pwm_model == host::PwmModel::switching || !c.plant.linear_in_x();
+}
+
+std::string curve_for(const std::vector<CurvePointSpec>& points, Curve& out) {
+  const auto where = [&](std::size_t i) {
+    return "curve table: point " + std::to_string(i + 1) + " (" + fmt(points[i].duty * 100) + " %, " +
+           fmt(points[i].rest_m * 1e3) + " mm): ";
+  };
+  if (points.size() < 2 || points.size() > Curve::kMaxPoints)
+    return "curve table: " + std::to_string(points.size()) + " points: " +
+           to_string(points.size() < 2 ? CurveError::too_few_points : CurveError::too_many_points);
+  std::vector<CurvePoint> q;
+  for (std::size_t i = 0; i < points.size(); ++i) {
+    const CurvePointSpec& p = points[i];
+    if (!(std::isfinite(p.duty) && std::fabs(p.duty) <= 1.0))
+      return where(i) + to_string(CurveError::duty_out_of_range);
+    if (!(std::isfinite(p.rest_m) && std::fabs(p.rest_m * 1e9) < 1073741823.5))
+      return where(i) + to_string(CurveError::position_out_of_range);
+    q.push_back(CurvePoint{to_duty(p.duty), to_position(p.rest_m)});
+  }
+  // make_curve checks point by point: the first prefix it refuses ends at the point to blame
+  // (the reach of the extended ends is the whole table's).
+  for (std::size_t n = 2; n <= q.size(); ++n) {
+    const auto made = make_curve(std::span<const CurvePoint>{q.data(), n});
+    if (made.ok()) {
+      if (n == q.size()) out = made.value();
+      continue;
+    }
+    if (made.error() == CurveError::reach_out_of_range && n == q.size())
+      return "curve table: " + std::string{to_string(made.error())};
+    if (made.error() != CurveError::reach_out_of_range) return where(n - 1) + to_string(made.error());
+  }
+  return {};
+}
+
+std::vector<CurvePointSpec> measure_curve(const RunConfig& c, std::size_t points, double duty_lo,
+                                          double duty_hi) {
+  std::vector<double> duties;
+  for (std::size_t i = 0; i < points; ++i)
+    duties.push_back(points == 1 ? duty_lo
+                                 : duty_lo + (duty_hi - duty_lo) * static_cast<double>(i) /
+                                                 static_cast<double>(points - 1));
+  host::StaticCurveOptions opt;
+  opt.tick_s = c.tick_s;
+  std::vector<CurvePointSpec> out;
+  for (const host::StaticCurvePoint& p :
+       host::measure_static_curve(c.plant, full_model_options(c), duties, opt))
+    out.push_back(CurvePointSpec{p.duty, p.rest_m});
+  return out;
+}
+
+std::vector<CurvePointSpec> measure_curve(const RunConfig& c, std::size_t points) {
+  // On each side, the largest duty within the limit whose rest stays 95 % of the way to the stop
+  // (the rest grows with the duty: bisection).
+  const auto edge = [&](double sign, double stop_m) {
+    if (std::fabs(host::static_rest_m(c.plant, sign * c.duty_max)) <= 0.95 * std::fabs(stop_m))
+      return c.duty_max;
+    double lo = 0.0, hi = c.duty_max;
+    for (int i = 0; i < 60; ++i) {
+      const double mid = 0.5 * (lo + hi);
+      (std::fabs(host::static_rest_m(c.plant, sign * mid)) <= 0.95 * std::fabs(stop_m) ? lo : hi) = mid;
+    }
+    return lo;
+  };
+  return measure_curve(c, points, -edge(-1.0, c.plant.stop_low_m), edge(1.0, c.plant.stop_high_m));
 }
 
 host::FullModelOptions full_model_options(const RunConfig& c) {
@@ -259,7 +352,20 @@ static RunResult run_checked(const RunConfig& c) {
   }
   const auto model = make_model(spec);
   const double gain = c.plant.gain_m_per_duty();
-  if (std::fabs(c.from_m / gain) >= c.duty_max) {
+  Curve curve_table;
+  const Curve* curve = nullptr;
+  if (!c.curve.empty()) {
+    if (std::string bad = curve_for(c.curve, curve_table); !bad.empty()) {
+      r.error = bad;
+      return r;
+    }
+    curve = &curve_table;
+  }
+  // The start's hold: the firmware's (the curve's duty, or from / gain).
+  const double hold0 = curve != nullptr
+                           ? static_cast<double>(curve->hold_q16(to_position(c.from_m).nm())) / Duty::kOne
+                           : c.from_m / gain;
+  if (std::fabs(hold0) >= c.duty_max) {
     r.error = "start " + fmt(c.from_m * 1e3) + " mm is beyond what the duty limit can hold";
     return r;
   }
@@ -271,7 +377,7 @@ static RunResult run_checked(const RunConfig& c) {
   const State initial{static_cast<std::int32_t>(std::lround(c.from_m * 1e9)), 0};
   // The application the boards run, with the lead of a board at this tick; the fake bridge
   // needs no wake time. Planning runs between ticks, as the main loop would.
-  const AppConfig config{to_duty(c.duty_max), ticks_covering(kPlanDeadlineUs, spec.tick_us), Ticks{0}};
+  const AppConfig config{to_duty(c.duty_max), ticks_covering(kPlanDeadlineUs, spec.tick_us), Ticks{0}, curve};
   App<hal::FakeBridge, NullWatchdog, hal::SpinLock> app{bridge, dog, lock, model.value(), config, initial};
   app.start();
   // The plant simulated is the true one (with the model error of --true-scale); the firmware's
@@ -287,10 +393,12 @@ static RunResult run_checked(const RunConfig& c) {
   } else {
     plant = host::make_ideal_plant(truth);
   }
-  const double hold0 = c.from_m / gain;
   // At rest where the hold duty holds the true plant (the firmware believes it at from_m: with
-  // a scaled stiffness or force constant the two differ, as they would on a real drive).
-  const double x0 = truth.gain_m_per_duty() == gain ? c.from_m : hold0 * truth.gain_m_per_duty();
+  // a scaled stiffness or force constant the two differ, as they would on a real drive; with a
+  // curve or a plant bent by its stroke-dependent terms, by as much as the curve misses).
+  const double x0 = curve != nullptr || !truth.linear_in_x() ? host::static_rest_m(truth, hold0)
+                    : truth.gain_m_per_duty() == gain        ? c.from_m
+                                                             : hold0 * truth.gain_m_per_duty();
   plant->reset(host::PlantState{x0, 0.0, hold0 * truth.supply_v / truth.resistance_ohm});
   Profile shaped;  // the shaped or robust profile
   if (c.kind == ProfileKind::robust) {
@@ -300,7 +408,7 @@ static RunResult run_checked(const RunConfig& c) {
     }
     bool bad_input = false;
     if (std::string bad =
-            robust_profile(c, model.value(), c.from_m, c.moves.front().target_m, shaped, r, bad_input);
+            robust_profile(c, model.value(), curve, c.from_m, c.moves.front().target_m, shaped, r, bad_input);
         !bad.empty()) {
       r.error = bad;
       r.runtime_failure = !bad_input;
@@ -312,8 +420,8 @@ static RunResult run_checked(const RunConfig& c) {
       r.error = std::string{"--profile "} + shaping::name(c.shaper) + ": shapes one move from rest at t = 0";
       return r;
     }
-    if (std::string bad =
-            shaped_profile(c, model.value(), initial, to_duty(hold0), c.moves.front().target_m, shaped, r);
+    if (std::string bad = shaped_profile(c, model.value(), curve, initial, to_duty(hold0),
+                                         c.moves.front().target_m, shaped, r);
         !bad.empty()) {
       r.error = bad;
       return r;
@@ -358,7 +466,7 @@ static RunResult run_checked(const RunConfig& c) {
     app.poll();
     Refusal refused;
     if (app.next_refusal(refused)) {
-      r.error = refusal_text(c, refused, r.profiles.empty() ? 0.0 : r.profiles.back().target_m);
+      r.error = refusal_text(c, curve, refused, r.profiles.empty() ? 0.0 : r.profiles.back().target_m);
       return r;
     }
     if (app.status().plans != plans_seen) {  // the stages the application planned, for the report

@@ -5,7 +5,9 @@
 #include <cstdint>
 #include <memory>
 #include <optional>
+#include <span>
 #include <string>
+#include <vector>
 
 namespace ldm::host {
 
@@ -13,6 +15,17 @@ namespace ldm::host {
 //   m x'' + c x' + k x = Kf i - friction,   L di/dt = u V - R i - Ke x'
 // where u is the signed PWM duty in [-1, 1]. The ideal model has L = Ke = friction = 0,
 // so i = u V / R and x settles at gain * u with gain = Kf V / (R k).
+//
+// Stroke-dependent physics, both off (0) by default, the full model only (the ideal model
+// refuses them, see ideal_refusal): a cubic spring term and a force constant falling toward the
+// ends of the stroke,
+//   m x'' + c x' + k x + k3 x^3 = Kf(x) i - friction,   L di/dt = u V - R i - Ke(x) x',
+//   Kf(x) = Kf (1 - a (x / x_ref)^2),   Ke(x) = Ke (1 - a (x / x_ref)^2)
+// (the same coil: its back-EMF constant falls with its force constant). k3 >= 0 (a hardening
+// spring); a in [0, 1) with x_ref > 0, and Kf(x) > 0 between the stops (a (x / x_ref)^2 < 1 at
+// both). The rest held by a duty is then below gain * u in magnitude (static_rest_m): the static
+// curve bends over toward the stroke's ends. The derived quantities below (w, zeta, gain) stay
+// those of the linearisation at x = 0.
 struct PlantParams {
   double mass_kg = 0.0;
   double damping_ns_per_m = 0.0;
@@ -25,6 +38,19 @@ struct PlantParams {
   double friction_n = 0.0;   // Coulomb friction force magnitude
   double stop_low_m = -1.0;  // hard end stops of the stroke (inelastic)
   double stop_high_m = 1.0;
+  double cubic_stiffness_n_per_m3 = 0.0;  // k3: spring force k x + k3 x^3
+  double force_constant_falloff = 0.0;    // a: Kf(x) = Kf (1 - a (x / x_ref)^2), in [0, 1)
+  double force_constant_falloff_m = 0.0;  // x_ref, > 0 when a > 0 (unused when a = 0)
+
+  // True when neither stroke-dependent term is on (k3 = 0, a = 0): the model above, linear in x.
+  bool linear_in_x() const;
+  // Kf(x), Ke(x) and the spring force k x + k3 x^3 at x (exactly Kf, Ke and k x when linear_in_x).
+  double force_constant_at(double x_m) const;
+  double back_emf_at(double x_m) const;
+  double spring_force_n(double x_m) const;
+  // Why the ideal model cannot run these parameters (the stroke-dependent terms need the full
+  // model), or nothing.
+  std::optional<std::string> ideal_refusal() const;
 
   double natural_frequency_rad_s() const;  // sqrt(k / m)
   double damping_ratio() const;            // c / (2 sqrt(k m))
@@ -74,7 +100,9 @@ class Plant {
 
 // Ideal model solved exactly (zero-order hold, closed-form matrix exponential), any damping ratio.
 // Ignores inductance, back-EMF, friction and the end stops; current_a is duty V / R of the
-// last step. Throws std::invalid_argument with validate()'s message for invalid params.
+// last step. Throws std::invalid_argument with validate()'s message for invalid params, and with
+// ideal_refusal()'s for a cubic spring or a falling force constant (which it would otherwise
+// ignore: they change where the coil comes to rest).
 std::unique_ptr<Plant> make_ideal_plant(const PlantParams& params);
 
 struct FullModelOptions {
@@ -118,5 +146,34 @@ CoilModel coil_model(const PlantParams& params, const FullModelOptions& options,
 // std::invalid_argument for invalid params or options, and from reset() for a position outside
 // the stops; std::runtime_error if the integration breaks down (non-finite state).
 std::unique_ptr<Plant> make_full_plant(const PlantParams& params, const FullModelOptions& options);
+
+// The static curve, exactly: where the coil comes to rest with `duty` (in [-1, 1]) held, without
+// friction (which lets it stop anywhere within friction / local stiffness of this point): the
+// root of Kf(x) u V / R = k x + k3 x^3, or the end stop it is pressed against. gain * u (clamped to
+// the stops) when linear_in_x; otherwise found by bisection to the last bit (the root lies
+// between 0 and gain * u, where the force balance changes sign once). Throws
+// std::invalid_argument for invalid params or duty.
+double static_rest_m(const PlantParams& params, double duty);
+
+// The static curve as a user measures it: for each duty, the full model from rest at 0 (no
+// current) with the duty held, tick by tick, until the position has stayed within tolerance_m for
+// a whole window; the point is the window's mean position. Friction makes it stop short (the
+// approach is from 0); switching PWM's ripple averages out over the window.
+struct StaticCurvePoint {
+  double duty = 0.0;
+  double rest_m = 0.0;
+  double settle_s = 0.0;  // when the window it settled in ended
+};
+struct StaticCurveOptions {
+  double tick_s = 100e-6;      // the duty is held in steps of this
+  double window_s = 0.05;      // settled: the position spans at most tolerance_m over a window
+  double tolerance_m = 10e-9;  // 10 nm
+  double max_s = 30.0;         // a duty still moving after this is an error
+};
+// Throws std::invalid_argument for invalid params, options or duties, std::runtime_error when a
+// duty does not settle within max_s (naming it).
+std::vector<StaticCurvePoint> measure_static_curve(const PlantParams& params, const FullModelOptions& model,
+                                                   std::span<const double> duties,
+                                                   const StaticCurveOptions& options = {});
 
 }  // namespace ldm::host

@@ -7,6 +7,7 @@
 #include <string>
 #include <vector>
 
+#include "ldm/curve.hpp"
 #include "ldm/hal/fake_bridge.hpp"
 #include "ldm/host/plant.hpp"
 #include "ldm/model.hpp"
@@ -40,6 +41,14 @@ struct StageSpec {
   double duration_s = 0.0;
 };
 
+// One point of the drive's static curve (the paper's Figure 7): a duty fraction in [-1, 1] and the
+// rest position it holds, in metres.
+struct CurvePointSpec {
+  double duty = 0.0;
+  double rest_m = 0.0;
+  friend bool operator==(const CurvePointSpec&, const CurvePointSpec&) = default;
+};
+
 // A target commanded at t_s (seconds from the start of the run).
 struct MoveCommand {
   double t_s = 0.0;
@@ -63,9 +72,28 @@ struct RunConfig {
   TrueScale true_scale;                       // the simulated plant only, never the calibration
   std::vector<MoveCommand> moves;             // at least one
   double duration_s = 0.2;
+  // The firmware's static curve (AppConfig::curve): 2..16 points, duties and rests strictly
+  // increasing (curve_for has the rules). Empty: the model's linear gain, as without it. It is
+  // calibration, like the model: of `plant`, not of the plant true_scale makes.
+  std::vector<CurvePointSpec> curve;
 };
 
+// The firmware's table of SI points: duties rounded to Q16 (to nearest), rests to whole nm. Empty
+// string, or one line naming the point and the rule it breaks ("curve table: point 3 (20 %,
+// 5.1 mm): ...").
+std::string curve_for(const std::vector<CurvePointSpec>& points, Curve& out);
+
+// The static curve of the run's plant (config.plant, the calibrated drive; config's PWM model) as
+// a user measures it, host::measure_static_curve: `points` duties evenly spaced over [duty_lo,
+// duty_hi], each held from rest at 0 until the coil stops moving. Throws as that does.
+std::vector<CurvePointSpec> measure_curve(const RunConfig& config, std::size_t points, double duty_lo,
+                                          double duty_hi);
+// The same over the duty range a table of the drive covers by default: +-duty_max, narrowed on
+// each side to the duty whose rest (host::static_rest_m) is 95 % of the way to that side's stop.
+std::vector<CurvePointSpec> measure_curve(const RunConfig& config, std::size_t points);
+
 // True when the run needs the full model (any non-ideal physics or switching PWM).
+// The stroke-dependent terms (host::PlantParams::linear_in_x) count as non-ideal.
 bool needs_full_model(const RunConfig& config);
 // The options the run gives the full model (the reports that describe it use the same).
 host::FullModelOptions full_model_options(const RunConfig& config);
