@@ -6,10 +6,14 @@
 // - ideal default plant and lightly damped plant: omega within 0.5 %, zeta within 0.02, gain within
 //   0.5 %, the ~95 % intervals cover the truth; over 200 noise draws they cover it about 95 % of
 //   the time (the claim itself, which one draw cannot check);
+// - the model with the coil's lag is the full plant without back-EMF and friction, to the
+//   integrator's tolerance; noise-free recordings of it give omega, zeta, gain and tau to
+//   rounding, and those of the ideal plants tau = 0 (the lag not kept);
 // - full default plant (inductance, back-EMF, friction): the truth is the firmware's calibration
-//   (model_spec_for, zeta with the back-EMF damping); the coil's inductance biases omega and the
-//   gain beyond 0.5 % there (figures printed, the limits named as measured), and the tool says its
-//   residuals are not white, so that its intervals are not to be trusted;
+//   (model_spec_for, zeta with the back-EMF damping); with the coil's lag fitted omega is within
+//   0.5 % and zeta within 0.02, tau near L / R; friction still biases the gain by about -0.5 %
+//   (the limit there is named as measured) and the intervals do not cover the truth (figures
+//   printed, not claimed);
 // - the plant file of --out runs `ldm-sim --plant` with the identified calibration;
 // - bad input exits 2 with one line naming the problem and writes nothing; a fit outside the
 //   firmware's range exits 1.
@@ -170,6 +174,48 @@ TEST(IdentifyModel, SimulateIsTheIdealPlantsZeroOrderHold) {
   EXPECT_LE(worst, 1e-10);
 }
 
+// The model with the lag against the full plant with only the inductance (back-EMF and friction
+// 0): its current obeys tau i' = V u / R - i exactly, tau = L / R. Coils of 2 mH (tau rho(A) =
+// 0.02: the closed form) and 50 mH (0.57: the block exponential); and the two forms agree where
+// they meet (tau rho(A) = 1/2).
+TEST(IdentifyModel, SimulateWithLagIsTheInductivePlant) {
+  std::vector<double> duty;
+  for (int k = 0; k < 3000; ++k) duty.push_back(0.1 * ((k / 137) % 7) - 0.3);
+  const double h = 100e-6, before = 0.05;
+  for (const double inductance : {2e-3, 50e-3}) {
+    host::PlantParams p = ideal_default();
+    p.inductance_h = inductance;
+    host::FullModelOptions options;
+    options.rel_tol = 1e-11;
+    options.abs_tol_m = 1e-14;
+    auto plant = host::make_full_plant(p, options);
+    const double g = p.gain_m_per_duty();
+    plant->reset(host::PlantState{g * before, 0.0, before * p.supply_v / p.resistance_ohm});
+    const double tau = inductance / p.resistance_ohm;
+    const auto x = identify::simulate(p.natural_frequency_rad_s(), p.damping_ratio(), g, 0.0, h, before, duty,
+                                      duty.size(), tau);
+    double worst = 0.0;
+    for (std::size_t k = 0; k < duty.size(); ++k) {
+      worst = std::max(worst, std::fabs(x[k] - plant->state().x_m) / g);
+      plant->advance(h, duty[k]);
+    }
+    figure(
+        "simulate_vs_inductive_plant_per_duty_L" + std::to_string(static_cast<int>(inductance * 1e3)) + "mH",
+        worst, "m/(m per duty)", 1e-8);
+    EXPECT_LE(worst, 1e-8);
+  }
+  // At the switch: w = 41.27 rad/s, zeta 0.79 < 1, so rho(A) = w and tau rho = 1/2 at 0.5 / w.
+  const host::PlantParams p = ideal_default();
+  const double w = p.natural_frequency_rad_s(), tau = 0.5 / w;
+  const auto below = identify::simulate(w, p.damping_ratio(), 1.0, 0.0, h, before, duty, duty.size(), tau);
+  const auto above =
+      identify::simulate(w, p.damping_ratio(), 1.0, 0.0, h, before, duty, duty.size(), tau * (1.0 + 1e-12));
+  double jump = 0.0;
+  for (std::size_t k = 0; k < duty.size(); ++k) jump = std::max(jump, std::fabs(below[k] - above[k]));
+  figure("simulate_lag_forms_disagree_per_duty", jump, "m/(m per duty)", 1e-10);
+  EXPECT_LE(jump, 1e-10);
+}
+
 TEST(IdentifyModel, StudentQuantile) {
   // t(0.975, dof) from the tables.
   const std::pair<double, double> table[] = {
@@ -190,7 +236,52 @@ TEST(IdentifyLibrary, NoiseFreeRecordingGivesTheParameters) {
     EXPECT_NEAR(r.fit.gain_m_per_duty.value / p.gain_m_per_duty(), 1.0, 1e-9);
     EXPECT_NEAR(r.fit.offset_m.value, 0.0, 1e-12);
     EXPECT_NEAR(r.fit.omega_rad_s.value / t.omega_rad_s, 1.0, 1e-6);
+    // No lag to find: tau 0 to rounding (the F-test compares residuals of rounding here, so the
+    // lag may be kept, at a tau of rounding).
+    figure("noise_free_ideal_coil_tau", r.fit.coil_tau_s.value, "s", 1e-12);
+    EXPECT_LE(r.fit.coil_tau_s.value, 1e-12);
   }
+  // The coil's lag alone (the full plant without back-EMF and friction): the lag model exactly.
+  host::PlantParams p = ideal_default();
+  p.inductance_h = host::default_plant().inductance_h;
+  const identify::Recording rec = recording_of(run_move(p, 0.0, 0.005, 0.25));
+  const identify::Result r = identify::identify(rec);
+  ASSERT_TRUE(r.ok()) << r.error;
+  const double tau = p.inductance_h / p.resistance_ohm;
+  const double tau_err = std::fabs(r.fit.coil_tau_s.value / tau - 1.0);
+  figure("inductive_noise_free_tau_err", tau_err, "", 1e-7);
+  EXPECT_TRUE(r.fit.coil_lag);
+  EXPECT_EQ(r.fit.parameters, 5u);
+  EXPECT_LE(tau_err, 1e-7);
+  EXPECT_NEAR(r.fit.omega_rad_s.value / p.natural_frequency_rad_s(), 1.0, 1e-8);
+  EXPECT_NEAR(r.fit.zeta.value, p.damping_ratio(), 1e-8);
+  EXPECT_NEAR(r.fit.gain_m_per_duty.value / p.gain_m_per_duty(), 1.0, 1e-8);
+}
+
+// The full default plant without noise: what the lag model leaves of the inductance's bias. The
+// back-EMF's current through the inductance is taken up as omega and zeta slightly high (about
+// tau Kf Ke / (2 R m) = 0.09 %: the data cannot tell it apart, see identify.hpp); friction biases
+// the gain by about -0.5 % (stiction stops the coil short).
+TEST(IdentifyLibrary, NoiseFreeFullDefaultPlant) {
+  const host::PlantParams p = host::default_plant();
+  const identify::Recording rec = recording_of(run_move(p, 0.0, 0.005, 0.25));
+  const identify::Result r = identify::identify(rec);
+  ASSERT_TRUE(r.ok()) << r.error;
+  const Truth t = truth_of(p);
+  const double omega_err = 100.0 * (r.fit.omega_rad_s.value / t.omega_rad_s - 1.0);
+  const double zeta_err = r.fit.zeta.value - t.zeta;
+  const double gain_err = 100.0 * (r.fit.gain_m_per_duty.value / t.gain_m_per_duty - 1.0);
+  const double tau_err = 100.0 * (r.fit.coil_tau_s.value / (p.inductance_h / p.resistance_ohm) - 1.0);
+  figure("full_noise_free_omega_err", std::fabs(omega_err), "%", 0.5);
+  figure("full_noise_free_zeta_err", std::fabs(zeta_err), "", 0.02);
+  // Measured: -0.50 % (friction); the limit is that with a margin, not the claim of 0.5 %.
+  figure("full_noise_free_gain_err", std::fabs(gain_err), "%", 0.7);
+  figure("full_noise_free_tau_err", std::fabs(tau_err), "%", 10.0);
+  EXPECT_TRUE(r.fit.coil_lag);
+  EXPECT_LE(std::fabs(omega_err), 0.5);
+  EXPECT_LE(std::fabs(zeta_err), 0.02);
+  EXPECT_LE(std::fabs(gain_err), 0.7);
+  EXPECT_LE(std::fabs(tau_err), 10.0);
 }
 
 // The claim of the intervals: over many noise draws they cover the truth about 95 % of the time,
@@ -207,11 +298,13 @@ TEST(IdentifyLibrary, IntervalsCoverAbout95PercentOverNoiseDraws) {
     const char* names[3] = {"omega", "zeta", "gain"};
     int covered[3] = {0, 0, 0};
     double z2[3] = {0, 0, 0};
+    int lag_kept = 0;
     for (int draw = 0; draw < kDraws; ++draw) {
       identify::Recording rec = clean;
       add_noise(rec.x_m, sigma, 1000u + static_cast<std::uint64_t>(draw));
       const identify::Result r = identify::identify(rec);
       ASSERT_TRUE(r.ok()) << r.error;
+      lag_kept += r.fit.coil_lag;
       const identify::Estimate* e[3] = {&r.fit.omega_rad_s, &r.fit.zeta, &r.fit.gain_m_per_duty};
       for (int i = 0; i < 3; ++i) {
         covered[i] += e[i]->low <= truths[i] && truths[i] <= e[i]->high;
@@ -230,6 +323,10 @@ TEST(IdentifyLibrary, IntervalsCoverAbout95PercentOverNoiseDraws) {
       EXPECT_LE(spread, 1.25) << name << " " << names[i];
       EXPECT_GE(spread, 0.8) << name << " " << names[i];
     }
+    // No coil: the 5 % F-test keeps a lag in about 2.5 % of the draws (tau > 0 in half of them).
+    const double kept = 100.0 * lag_kept / kDraws;
+    figure(std::string(name) + "_coil_lag_kept_of_200_draws", kept, "%", 8.0);
+    EXPECT_LE(kept, 8.0) << name;
   }
 }
 
@@ -353,14 +450,16 @@ Errors report(const std::string& name, const nlohmann::json& j, const Truth& t, 
       "%s: omega %.6g rad/s (true %.6g, stderr %.3g, interval %.6g..%.6g), zeta %.6g (true %.6g, stderr "
       "%.3g, "
       "interval %.6g..%.6g), gain %.6g m/duty (true %.6g, stderr %.3g, interval %.6g..%.6g), offset %.3g m, "
-      "rms residual %.3g m, lag-1 %.3f, n %d\n",
+      "rms residual %.3g m, lag-1 %.3f, n %d, coil tau %.4g s (stderr %.3g, kept %d, F %.4g)\n",
       name.c_str(), j["omega_rad_s"].get<double>(), t.omega_rad_s, j["omega_rad_s_stderr"].get<double>(),
       j["omega_rad_s_interval"][0].get<double>(), j["omega_rad_s_interval"][1].get<double>(),
       j["zeta"].get<double>(), t.zeta, j["zeta_stderr"].get<double>(), j["zeta_interval"][0].get<double>(),
       j["zeta_interval"][1].get<double>(), j["gain_m_per_duty"].get<double>(), t.gain_m_per_duty,
       j["gain_m_per_duty_stderr"].get<double>(), j["gain_m_per_duty_interval"][0].get<double>(),
       j["gain_m_per_duty_interval"][1].get<double>(), j["offset_m"].get<double>(),
-      j["rms_residual_m"].get<double>(), j["residual_lag1"].get<double>(), j["n"].get<int>());
+      j["rms_residual_m"].get<double>(), j["residual_lag1"].get<double>(), j["n"].get<int>(),
+      j["coil_tau_s"].get<double>(), j["coil_tau_s_stderr"].get<double>(), j["coil_lag"].get<bool>() ? 1 : 0,
+      j["coil_lag_f"].get<double>());
   return e;
 }
 
@@ -402,6 +501,9 @@ TEST(IdentifyCli, IdealDefaultPlant) {
   EXPECT_LE(std::fabs(e.zeta_abs), 0.02);
   EXPECT_LE(std::fabs(e.gain_pct), 0.5);
   EXPECT_TRUE(j["residuals_white"].get<bool>());
+  // No coil: no lag kept (tau 0), or one far below the default coil's L / R = 0.56 ms.
+  figure("ideal_coil_tau", j["coil_tau_s"].get<double>(), "s", 5e-5);
+  EXPECT_LE(j["coil_tau_s"].get<double>(), 5e-5);
 }
 
 TEST(IdentifyCli, LightlyDampedPlant) {
@@ -418,6 +520,8 @@ TEST(IdentifyCli, LightlyDampedPlant) {
   EXPECT_LE(std::fabs(e.zeta_abs), 0.02);
   EXPECT_LE(std::fabs(e.gain_pct), 0.5);
   EXPECT_TRUE(j["residuals_white"].get<bool>());
+  figure("light_coil_tau", j["coil_tau_s"].get<double>(), "s", 5e-5);
+  EXPECT_LE(j["coil_tau_s"].get<double>(), 5e-5);
   // The optimal move of the firmware (which leaves no ringing) identifies it too.
   nlohmann::json jm;
   const Errors m =
@@ -431,28 +535,37 @@ TEST(IdentifyCli, LightlyDampedPlant) {
 }
 
 // The full model the simulator runs by default: the coil's inductance (L/R = 0.56 ms) lags the
-// force, which a second-order model can only take up in omega, and with the offset, the gain;
-// stiction holds the coil up to friction / k = 0.12 mm off its rest position. The claim of
-// 0.5 % does not hold for omega and the gain here (about 1.4 % and 1.7 %, noise-free 1.4 % and
-// 1.8 %): the limits below are those measured biases with a margin, named as such, and the tool
-// says its residuals are not white (so its intervals, which miss the truth, are not to be
-// trusted). Without the inductance omega and zeta meet the claim; friction still biases the gain
-// by about 0.5 %, with white residuals: a bias the whiteness check does not see.
+// force, which the fitted lag takes up (a second-order model could only take it up in omega and,
+// with the offset, the gain: -1.4 % and +1.7 % before the lag was fitted); the back-EMF's current
+// through the inductance leaves omega and zeta slightly high (+0.09 %, +0.0008: not identifiable,
+// see identify.hpp). Stiction holds the coil up to friction / k = 0.12 mm off its rest position,
+// which biases the gain by about -0.5 % (noise-free -0.50 %; over 40 noise draws -0.51 % +- 0.16
+// %, at most 0.87 %): the claim of 0.5 % holds for omega and zeta, not for the gain, whose limit
+// below is the measured bias with a margin, named as such. The intervals do not cover the truth
+// (over 40 draws about 70 % for omega, 88 % for zeta, 8 % for the gain), and the residuals are
+// white at this noise, so the whiteness check does not see the friction's bias: figures
+// printed, not claimed.
 TEST(IdentifyCli, FullDefaultPlant) {
   TempDir dir;
   nlohmann::json j;
   const Errors e = run_case({"full", {"--target-mm", "5"}, host::default_plant(), 4, false}, dir, j);
-  figure("full_omega_err", std::fabs(e.omega_pct), "%", 2.0);
+  figure("full_omega_err", std::fabs(e.omega_pct), "%", 0.5);
   figure("full_zeta_err", std::fabs(e.zeta_abs), "", 0.02);
-  figure("full_gain_err", std::fabs(e.gain_pct), "%", 3.0);
-  // Must exceed its limit: the residuals are flagged as not white.
-  figure("full_residual_lag1_above", j["residual_lag1"].get<double>(), "",
-         3.0 / std::sqrt(j["n"].get<double>()));
-  EXPECT_LE(std::fabs(e.omega_pct), 2.0);
+  figure("full_gain_err", std::fabs(e.gain_pct), "%", 1.0);  // measured (friction), not the claim
+  EXPECT_LE(std::fabs(e.omega_pct), 0.5);
   EXPECT_LE(std::fabs(e.zeta_abs), 0.02);
-  EXPECT_LE(std::fabs(e.gain_pct), 3.0);
-  EXPECT_FALSE(j["residuals_white"].get<bool>());
-  // The same without the inductance: the bias is the coil's.
+  EXPECT_LE(std::fabs(e.gain_pct), 1.0);
+  // The lag is kept, near the coil's L / R.
+  const host::PlantParams p = host::default_plant();
+  const double tau = p.inductance_h / p.resistance_ohm;
+  const double tau_err = 100.0 * std::fabs(j["coil_tau_s"].get<double>() / tau - 1.0);
+  figure("full_coil_tau_err", tau_err, "%", 10.0);
+  figure("full_coil_tau_stderr", j["coil_tau_s_stderr"].get<double>(), "s");
+  figure("full_coil_lag_f", j["coil_lag_f"].get<double>(), "", j["coil_lag_f_limit"].get<double>());
+  EXPECT_TRUE(j["coil_lag"].get<bool>());
+  EXPECT_LE(tau_err, 10.0);
+  figure("full_residual_lag1", j["residual_lag1"].get<double>(), "");
+  // The same without the inductance: what is left is the friction's (the lag kept or not).
   nlohmann::json jl;
   host::PlantParams no_l = host::default_plant();
   no_l.inductance_h = 0.0;
@@ -493,9 +606,9 @@ TEST(IdentifyCli, PlantFileRoundTrip) {
   write_text(dir / "rec.csv", with_noise(clean, 0.01 * recorded_range(clean), 2));
   const nlohmann::json id = identify_json(dir / "rec.csv", {"--out", (dir / "plant.toml").string()});
   const std::string toml = read_text(dir / "plant.toml");
-  for (const char* text :
-       {"[plant]", "inductance_h = 0.0", "back_emf_v_s_per_m = 0.0", "friction_n = 0.0", "mass_kg = 0.01",
-        "[identified]", "source_csv = \"rec.csv\"", "omega_rad_s_stderr = "})
+  for (const char* text : {"[plant]", "inductance_h = 0.0", "back_emf_v_s_per_m = 0.0", "friction_n = 0.0",
+                           "mass_kg = 0.01", "[identified]", "source_csv = \"rec.csv\"",
+                           "omega_rad_s_stderr = ", "coil_tau_s = ", "coil_tau_s_stderr = "})
     EXPECT_NE(toml.find(text), std::string::npos) << "lacks '" << text << "':\n" << toml;
   const CliResult r = run_sim({"--plant", (dir / "plant.toml").string(), "--target-mm", "5", "--json"});
   ASSERT_EQ(r.status, 0) << r.err;
@@ -533,6 +646,8 @@ TEST(IdentifyCli, PlantFileRoundTrip) {
   EXPECT_EQ(model->gain_m_per_duty_stderr, id["gain_m_per_duty_stderr"].get<double>());
   EXPECT_EQ(model->correlation_omega_zeta, id["correlation"]["omega_zeta"].get<double>());
   EXPECT_EQ(model->samples, id["n"].get<double>());
+  EXPECT_EQ(model->coil_tau_s, id["coil_tau_s"].get<double>());
+  EXPECT_EQ(model->coil_tau_s_stderr, id["coil_tau_s_stderr"].get<double>());
   EXPECT_EQ(read.natural_frequency_rad_s(), w);
   EXPECT_EQ(read.inductance_h, 0.0);
   EXPECT_EQ(read.friction_n, 0.0);
@@ -548,6 +663,20 @@ TEST(IdentifyCli, PlantFileIdentifiedTableIsChecked) {
   r = run_sim({"--plant", (dir / "partial.toml").string(), "--target-mm", "5"});
   EXPECT_EQ(r.status, 2);
   EXPECT_NE(r.err.find("[identified] lacks omega_rad_s_stderr"), std::string::npos) << r.err;
+  // A file written before the coil's lag was identified: no coil_tau_s keys, read as tau 0.
+  write_text(dir / "old.toml",
+             "[plant]\nmass_kg = 0.01\n[identified]\nomega_rad_s = 40\nomega_rad_s_stderr = 0.1\nzeta = 0.5\n"
+             "zeta_stderr = 0.01\ngain_m_per_duty = 0.01\ngain_m_per_duty_stderr = 1e-5\n");
+  host::PlantParams old_plant = host::default_plant();
+  std::optional<cli::IdentifiedModel> old;
+  ASSERT_EQ(cli::read_plant_file((dir / "old.toml").string(), old_plant, &old), std::nullopt);
+  ASSERT_TRUE(old.has_value());
+  EXPECT_EQ(old->coil_tau_s, 0.0);
+  EXPECT_EQ(old->coil_tau_s_stderr, 0.0);
+  write_text(dir / "negative.toml", "[plant]\nmass_kg = 0.01\n[identified]\ncoil_tau_s = -1\n");
+  r = run_sim({"--plant", (dir / "negative.toml").string(), "--target-mm", "5"});
+  EXPECT_EQ(r.status, 2);
+  EXPECT_NE(r.err.find("identified.coil_tau_s: must be a finite number >= 0"), std::string::npos) << r.err;
   write_text(dir / "other.toml", "[plant]\nmass_kg = 0.01\n[other]\nx = 1\n");
   r = run_sim({"--plant", (dir / "other.toml").string(), "--target-mm", "5"});
   EXPECT_EQ(r.status, 2);

@@ -1,6 +1,7 @@
-// Output-error identification of omega, zeta, gain (and the sensor's offset) on the exact
-// zero-order-hold model: the checks of the recording, the discrete model and its derivatives,
-// the starts (ARX fits, a grid) and Levenberg-Marquardt, the standard errors.
+// Output-error identification of omega, zeta, gain (and the sensor's offset, and the coil's lag)
+// on the exact zero-order-hold model: the checks of the recording, the discrete model and its
+// derivatives, the starts (ARX fits, a grid) and Levenberg-Marquardt, the F-test of the lag, the
+// standard errors.
 #include "ldm/identify/identify.hpp"
 
 #include <algorithm>
@@ -135,8 +136,142 @@ StepWithDerivatives discretise_with_derivatives(double w, double zeta, double g,
   return out;
 }
 
-using Vec4 = std::array<double, kParameters>;
-using Mat4 = Mat<kParameters>;
+// ---- The model with the coil's lag ----
+// The state s = (x, v, i): i the coil's current in units of duty (i = u at rest), driving the
+// mechanics as u does without the lag, x'' + 2 zeta w x' + w^2 x = w^2 g i, and following the duty
+// through tau i' = u - i. tau = 0 is the second-order model (i = u over each interval).
+struct Step3 {
+  Mat<3> a{};
+  std::array<double, 3> b{};
+};
+
+// The interval and its derivatives in omega, zeta, gain and tau (the model's parameters).
+struct Discrete {
+  Step3 step;
+  std::array<Step3, 4> d{};  // d/d omega, d/d zeta, d/d gain, d/d tau
+};
+
+// Where each model parameter sits in theta.
+constexpr std::array<std::size_t, 4> kModelParameter{omega, zeta, gain, coil_tau};
+
+// The spectral radius of the mechanics' A = [[0, 1], [-w^2, -2 zeta w]]: w, or the fast pole
+// w (zeta + sqrt(zeta^2 - 1)) when overdamped.
+double mechanical_radius(double w, double zeta) {
+  return std::fabs(zeta) <= 1.0 ? w : w * (std::fabs(zeta) + std::sqrt(zeta * zeta - 1.0));
+}
+
+using Mat2 = Mat<2>;
+using Vec2 = std::array<double, 2>;
+
+Mat2 inverse2(const Mat2& m) {
+  const double det = m[0][0] * m[1][1] - m[0][1] * m[1][0];
+  return Mat2{{{m[1][1] / det, -m[0][1] / det}, {-m[1][0] / det, m[0][0] / det}}};
+}
+Vec2 apply(const Mat2& m, const Vec2& v) {
+  return Vec2{m[0][0] * v[0] + m[0][1] * v[1], m[1][0] * v[0] + m[1][1] * v[1]};
+}
+Vec2 add(const Vec2& p, const Vec2& q, double f = 1.0) { return Vec2{p[0] + f * q[0], p[1] + f * q[1]}; }
+
+// The interval assembled from the mechanics' (E = e^{Ah}, Bd) and the coil's: over [0, h] the
+// current is u + (i_k - u) e^{-t/tau}, so s_{k+1} = E s_k + Bd u + c (i_k - u) and i_{k+1} =
+// u + p (i_k - u), with p = e^{-h/tau} and c = int_0^h e^{A(h-t)} B e^{-t/tau} dt = tau (I + tau
+// A)^-1 (E - p I) B (A and I + tau A commute). Exact for any tau >= 0 (c = p = 0 at tau = 0, the
+// second-order model), and used while tau rho(A) <= 1/2, where I + tau A is well conditioned and
+// the formula stays accurate as tau -> 0 (the block exponential would need h / tau). With N =
+// (I + tau A)^-1, q = (E - p I) B: dc/dtau = N (N q - (p h / tau) B) and, for omega, zeta and the
+// gain, dc = tau N (dE B + (E - p I) dB - tau dA N q).
+Discrete lag_closed_form(double w, double zeta, double g, double tau, double h, bool derivatives) {
+  const StepWithDerivatives mech = derivatives ? discretise_with_derivatives(w, zeta, g, h)
+                                               : StepWithDerivatives{discretise(w, zeta, g, h), {}};
+  const Vec2 bc{0.0, w * w * g};
+  const double p = tau > 0.0 ? std::exp(-h / tau) : 0.0;
+  const Mat2 n = inverse2(Mat2{{{1.0, tau}, {-tau * w * w, 1.0 - 2.0 * zeta * w * tau}}});
+  const auto e_of = [](const Step& s) { return Mat2{{{s.a00, s.a01}, {s.a10, s.a11}}}; };
+  const Mat2 e = e_of(mech.step);
+  const Mat2 f{{{e[0][0] - p, e[0][1]}, {e[1][0], e[1][1] - p}}};
+  const Vec2 q = apply(f, bc);
+  const Vec2 nq = apply(n, q);
+  const Vec2 c{tau * nq[0], tau * nq[1]};
+  const auto assemble = [](const Mat2& e2, const Vec2& bd, const Vec2& c2, double p2, double dp_extra) {
+    // dp_extra: the derivative of 1 - p's p when assembling a derivative (0 for the step itself).
+    Step3 s;
+    s.a = Mat<3>{{{e2[0][0], e2[0][1], c2[0]}, {e2[1][0], e2[1][1], c2[1]}, {0.0, 0.0, p2}}};
+    s.b = {bd[0] - c2[0], bd[1] - c2[1], dp_extra};
+    return s;
+  };
+  Discrete out;
+  out.step = assemble(e, Vec2{mech.step.b0, mech.step.b1}, c, p, 1.0 - p);
+  if (!derivatives) return out;
+  const std::array<Mat2, 3> da{Mat2{{{0.0, 0.0}, {-2.0 * w, -2.0 * zeta}}},
+                               Mat2{{{0.0, 0.0}, {0.0, -2.0 * w}}}, Mat2{}};
+  const std::array<Vec2, 3> db{Vec2{0.0, 2.0 * w * g}, Vec2{0.0, 0.0}, Vec2{0.0, w * w}};
+  for (std::size_t k = 0; k < 3; ++k) {
+    const Mat2 de = e_of(mech.d[k]);
+    Vec2 inner = add(apply(de, bc), apply(f, db[k]));
+    inner = add(inner, apply(da[k], nq), -tau);
+    const Vec2 ninner = apply(n, inner);
+    out.d[k] =
+        assemble(de, Vec2{mech.d[k].b0, mech.d[k].b1}, Vec2{tau * ninner[0], tau * ninner[1]}, 0.0, 0.0);
+  }
+  // p h / tau and p h / tau^2 vanish as tau -> 0 (p faster than any power); guarded so that an
+  // underflowed p does not meet an overflowed h / tau^2.
+  const double ph_tau = p > 0.0 ? p * h / tau : 0.0;
+  const double dp = p > 0.0 ? ph_tau / tau : 0.0;
+  const Vec2 dc = apply(n, add(nq, bc, -ph_tau));
+  out.d[3] = assemble(Mat2{}, Vec2{0.0, 0.0}, dc, dp, -dp);
+  return out;
+}
+
+// The same by the block exponential of h [[A3, B3], [0, 0]] on the state (x, v, i), A3 =
+// [[0, 1, 0], [-w^2, -2 zeta w, w^2 g], [0, 0, -1/tau]], B3 = (0, 0, 1/tau), its derivatives by
+// Van Loan's block exponential: for tau rho(A) > 1/2, where h / tau < 2 h rho(A) is moderate.
+Discrete lag_block_exponential(double w, double zeta, double g, double tau, double h, bool derivatives) {
+  const Mat<4> m{{{0.0, h, 0.0, 0.0},
+                  {-w * w * h, -2.0 * zeta * w * h, w * w * g * h, 0.0},
+                  {0.0, 0.0, -h / tau, h / tau},
+                  {0.0, 0.0, 0.0, 0.0}}};
+  const auto step_of4 = [](const Mat<4>& e) {
+    Step3 s;
+    for (std::size_t i = 0; i < 3; ++i) {
+      for (std::size_t j = 0; j < 3; ++j) s.a[i][j] = e[i][j];
+      s.b[i] = e[i][3];
+    }
+    return s;
+  };
+  Discrete out;
+  out.step = step_of4(expm(m));
+  if (!derivatives) return out;
+  const double t2 = h / (tau * tau);
+  const std::array<Mat<4>, 4> dm{
+      Mat<4>{{{0, 0, 0, 0}, {-2.0 * w * h, -2.0 * zeta * h, 2.0 * w * g * h, 0}, {0, 0, 0, 0}, {0, 0, 0, 0}}},
+      Mat<4>{{{0, 0, 0, 0}, {0, -2.0 * w * h, 0, 0}, {0, 0, 0, 0}, {0, 0, 0, 0}}},
+      Mat<4>{{{0, 0, 0, 0}, {0, 0, w * w * h, 0}, {0, 0, 0, 0}, {0, 0, 0, 0}}},
+      Mat<4>{{{0, 0, 0, 0}, {0, 0, 0, 0}, {0, 0, t2, -t2}, {0, 0, 0, 0}}},
+  };
+  for (std::size_t p = 0; p < 4; ++p) {
+    Mat<8> big{};
+    for (std::size_t i = 0; i < 4; ++i)
+      for (std::size_t j = 0; j < 4; ++j) {
+        big[i][j] = m[i][j];
+        big[i + 4][j + 4] = m[i][j];
+        big[i][j + 4] = dm[p][i][j];
+      }
+    const Mat<8> e = expm(big);
+    Mat<4> de{};
+    for (std::size_t i = 0; i < 4; ++i)
+      for (std::size_t j = 0; j < 4; ++j) de[i][j] = e[i][j + 4];
+    out.d[p] = step_of4(de);
+  }
+  return out;
+}
+
+Discrete discretise3(double w, double zeta, double g, double tau, double h, bool derivatives) {
+  if (tau * mechanical_radius(w, zeta) <= 0.5) return lag_closed_form(w, zeta, g, tau, h, derivatives);
+  return lag_block_exponential(w, zeta, g, tau, h, derivatives);
+}
+
+using Vec = std::array<double, kParameters>;
+using MatP = Mat<kParameters>;
 
 // The recording as the fit uses it: n samples h apart, u[k] over interval k.
 struct Data {
@@ -148,36 +283,43 @@ struct Data {
   double x_mean;  // for sums of squares without cancellation
 };
 
-// The residual sum of squares at theta = (omega, zeta, gain, offset), and with `jacobian` the
-// normal equations J^T J and J^T r of the model's prediction (r = x - prediction). Residuals
-// into `residuals` when given. NaN when the response is not finite.
+// The residual sum of squares at theta = (omega, zeta, gain, offset, tau), and with `jacobian`
+// the normal equations J^T J and J^T r of the model's prediction (r = x - prediction), for all
+// five parameters (the fit holds some fixed). Residuals into `residuals` when given. NaN when the
+// response is not finite.
 struct Evaluation {
   double rss = 0.0;
-  Mat4 jtj{};
-  Vec4 jtr{};
+  MatP jtj{};
+  Vec jtr{};
 };
 
-Evaluation evaluate(const Data& d, const Vec4& theta, bool jacobian,
+Evaluation evaluate(const Data& d, const Vec& theta, bool jacobian,
                     std::vector<double>* residuals = nullptr) {
   Evaluation ev;
-  const double w = theta[omega], z = theta[zeta], g = theta[gain], off = theta[offset];
-  StepWithDerivatives sd;
-  if (jacobian) {
-    sd = discretise_with_derivatives(w, z, g, d.h);
-  } else {
-    sd.step = discretise(w, z, g, d.h);
-  }
-  const Step& st = sd.step;
-  double x = g * d.u_before, v = 0.0;
-  // Sensitivities of (x, v) to omega, zeta and gain; the offset's is 1 on the prediction.
-  std::array<double, 3> sx{0.0, 0.0, d.u_before}, sv{0.0, 0.0, 0.0};
+  const double g = theta[gain], off = theta[offset];
+  const Discrete sd = discretise3(theta[omega], theta[zeta], g, theta[coil_tau], d.h, jacobian);
+  const Step3& st = sd.step;
+  // At rest, held by the duty before: x = g u_before, v = 0, i = u_before.
+  std::array<double, 3> s{g * d.u_before, 0.0, d.u_before};
+  // The sensitivities of s to the model's parameters (omega, zeta, gain, tau); the offset's is 1
+  // on the prediction.
+  std::array<std::array<double, 3>, 4> sens{};
+  sens[2][0] = d.u_before;
   if (residuals) residuals->resize(d.n);
+  const auto step = [](const Step3& m, const std::array<double, 3>& y, double u) {
+    std::array<double, 3> out{};
+    for (std::size_t i = 0; i < 3; ++i)
+      out[i] = m.a[i][0] * y[0] + m.a[i][1] * y[1] + m.a[i][2] * y[2] + m.b[i] * u;
+    return out;
+  };
   for (std::size_t k = 0; k < d.n; ++k) {
-    const double r = d.x[k] - (off + x);
+    const double r = d.x[k] - (off + s[0]);
     ev.rss += r * r;
     if (residuals) (*residuals)[k] = r;
     if (jacobian) {
-      const Vec4 j{sx[0], sx[1], sx[2], 1.0};
+      Vec j{};
+      for (std::size_t p = 0; p < 4; ++p) j[kModelParameter[p]] = sens[p][0];
+      j[offset] = 1.0;
       for (std::size_t a = 0; a < kParameters; ++a) {
         ev.jtr[a] += j[a] * r;
         for (std::size_t b = a; b < kParameters; ++b) ev.jtj[a][b] += j[a] * j[b];
@@ -186,18 +328,13 @@ Evaluation evaluate(const Data& d, const Vec4& theta, bool jacobian,
     if (k + 1 == d.n) break;
     const double u = d.u[k];
     if (jacobian) {
-      for (std::size_t p = 0; p < 3; ++p) {
-        const Step& dp = sd.d[p];
-        const double nx = st.a00 * sx[p] + st.a01 * sv[p] + dp.a00 * x + dp.a01 * v + dp.b0 * u;
-        const double nv = st.a10 * sx[p] + st.a11 * sv[p] + dp.a10 * x + dp.a11 * v + dp.b1 * u;
-        sx[p] = nx;
-        sv[p] = nv;
+      for (std::size_t p = 0; p < 4; ++p) {
+        const auto through = step(st, sens[p], 0.0);
+        const auto direct = step(sd.d[p], s, u);
+        for (std::size_t i = 0; i < 3; ++i) sens[p][i] = through[i] + direct[i];
       }
     }
-    const double nx = st.a00 * x + st.a01 * v + st.b0 * u;
-    const double nv = st.a10 * x + st.a11 * v + st.b1 * u;
-    x = nx;
-    v = nv;
+    s = step(st, s, u);
   }
   for (std::size_t a = 0; a < kParameters; ++a)
     for (std::size_t b = 0; b < a; ++b) ev.jtj[a][b] = ev.jtj[b][a];
@@ -270,7 +407,7 @@ struct NormalEquations {
 // and the residual they leave. Nothing when the response is not finite or does not determine
 // them.
 struct Concentrated {
-  Vec4 theta{};
+  Vec theta{};
   double rss = 0.0;
 };
 
@@ -291,7 +428,7 @@ std::optional<Concentrated> concentrate(const Data& d, double w, double z) {
   std::array<double, 2> c{};
   if (!std::isfinite(y) || !std::isfinite(v) || !ne.solve(c)) return std::nullopt;
   Concentrated out;
-  out.theta = Vec4{w, z, c[0], c[1] + d.x_mean};
+  out.theta = Vec{w, z, c[0], c[1] + d.x_mean, 0.0};
   // The residual of the best fit: |x|^2 - c . b for the least-squares solution (x about its mean;
   // the refinement sums the residuals themselves).
   out.rss = std::max(0.0, xx - c[0] * ne.b[0] - c[1] * ne.b[1]);
@@ -340,18 +477,29 @@ std::optional<std::pair<double, double>> arx(const Data& d, std::size_t dec) {
 }
 
 struct Refined {
-  Vec4 theta{};
+  Vec theta{};
   Evaluation ev;
   int iterations = 0;
   bool converged = false;
   std::string why;  // when not converged
 };
 
-// Levenberg-Marquardt from theta, the damping scaled by diag(J^T J) (Marquardt), so the steps
-// do not depend on the parameters' units. Converged when an accepted step moves the prediction
-// by at most 1e-4 of the noise (|J dtheta|^2 <= 1e-8 s^2), or when no step, however short,
-// lowers the residual any more (a minimum to rounding).
-Refined refine(const Data& d, Vec4 theta, const Options& options) {
+// The normal equations restricted to the free parameters: a fixed one's row and column are
+// those of the identity, its right-hand side 0 (its step is 0).
+void hold(MatP& a, Vec& b, std::size_t i) {
+  for (std::size_t j = 0; j < kParameters; ++j) a[i][j] = a[j][i] = 0.0;
+  a[i][i] = 1.0;
+  b[i] = 0.0;
+}
+
+// Levenberg-Marquardt from theta over omega, zeta, gain, offset and, with fit_tau, the coil's
+// tau (else held at theta's), the damping scaled by diag(J^T J) (Marquardt), so the steps do not
+// depend on the parameters' units. tau is kept in [0, 1 / omega] (a lag faster than the
+// mechanics): a step below 0 is cut back to 0, and at 0 a step that would go below is taken with
+// tau held (the bound active). Converged when an accepted step moves the prediction by at most
+// 1e-4 of the noise (|J dtheta|^2 <= 1e-8 s^2), or when no step, however short, lowers the
+// residual any more (a minimum to rounding).
+Refined refine(const Data& d, Vec theta, const Options& options, bool fit_tau) {
   Refined out;
   const double max_w = 3.0 / d.h;  // beyond this the sampled response aliases
   Evaluation ev = evaluate(d, theta, true);
@@ -360,32 +508,40 @@ Refined refine(const Data& d, Vec4 theta, const Options& options) {
     return out;
   }
   double lambda = 1e-3;
-  const double dof = static_cast<double>(d.n - kParameters);
+  const double dof = static_cast<double>(d.n - (fit_tau ? kParameters : kParameters - 1));
   for (int it = 1; it <= options.max_iterations; ++it) {
     out.iterations = it;
-    Vec4 scale{};
+    Vec scale{};
     for (std::size_t i = 0; i < kParameters; ++i) scale[i] = std::sqrt(std::max(ev.jtj[i][i], 1e-300));
     bool accepted = false;
     while (!accepted) {
-      Mat4 a{};
-      Vec4 b{};
-      for (std::size_t i = 0; i < kParameters; ++i) {
-        b[i] = ev.jtr[i] / scale[i];
-        for (std::size_t j = 0; j < kParameters; ++j) a[i][j] = ev.jtj[i][j] / (scale[i] * scale[j]);
-        a[i][i] += lambda;
-      }
-      Vec4 step = b;
-      Vec4 next = theta;
-      bool usable = cholesky_solve(a, step);
-      double moved = 0.0;  // |J dtheta|^2 in the scaled coordinates, to first order
-      if (usable) {
+      const auto solve = [&](bool hold_tau, Vec& step) {
+        MatP a{};
+        Vec b{};
         for (std::size_t i = 0; i < kParameters; ++i) {
-          next[i] += step[i] / scale[i];
-          for (std::size_t j = 0; j < kParameters; ++j)
-            moved += step[i] * (a[i][j] - (i == j ? lambda : 0.0)) * step[j];
+          b[i] = ev.jtr[i] / scale[i];
+          for (std::size_t j = 0; j < kParameters; ++j) a[i][j] = ev.jtj[i][j] / (scale[i] * scale[j]);
+          a[i][i] += lambda;
         }
+        if (hold_tau) hold(a, b, coil_tau);
+        step = b;
+        if (!cholesky_solve(a, step)) return false;
+        for (std::size_t i = 0; i < kParameters; ++i) step[i] /= scale[i];
+        return true;
+      };
+      Vec step{};
+      bool usable = solve(!fit_tau, step);
+      if (usable && fit_tau && theta[coil_tau] == 0.0 && step[coil_tau] < 0.0) usable = solve(true, step);
+      Vec next = theta;
+      double moved = 0.0;  // |J dtheta|^2, to first order
+      if (usable) {
+        for (std::size_t i = 0; i < kParameters; ++i) next[i] += step[i];
+        next[coil_tau] = std::max(0.0, next[coil_tau]);
+        for (std::size_t i = 0; i < kParameters; ++i)
+          for (std::size_t j = 0; j < kParameters; ++j)
+            moved += (next[i] - theta[i]) * ev.jtj[i][j] * (next[j] - theta[j]);
         usable = next[omega] > 0.0 && next[omega] < max_w && std::isfinite(next[zeta]) && next[zeta] > -1.0 &&
-                 next[zeta] < 100.0;
+                 next[zeta] < 100.0 && std::isfinite(next[coil_tau]) && next[coil_tau] * next[omega] <= 1.0;
       }
       const double rss = usable ? evaluate(d, next, false).rss : std::numeric_limits<double>::quiet_NaN();
       if (std::isfinite(rss) && rss <= ev.rss) {
@@ -434,17 +590,19 @@ double t975(double dof) {
 }
 
 std::vector<double> simulate(double omega_rad_s, double zeta_, double gain_m_per_duty, double offset_m,
-                             double h_s, double duty_before, const std::vector<double>& duty, std::size_t n) {
+                             double h_s, double duty_before, const std::vector<double>& duty, std::size_t n,
+                             double coil_tau_s) {
   std::vector<double> out(n);
-  const Step st = discretise(omega_rad_s, zeta_, gain_m_per_duty, h_s);
-  double x = gain_m_per_duty * duty_before, v = 0.0;
+  const Step3 st = discretise3(omega_rad_s, zeta_, gain_m_per_duty, coil_tau_s, h_s, false).step;
+  std::array<double, 3> s{gain_m_per_duty * duty_before, 0.0, duty_before};
   for (std::size_t k = 0; k < n; ++k) {
-    out[k] = offset_m + x;
+    out[k] = offset_m + s[0];
     if (k + 1 == n) break;
     const double u = duty[k];
-    const double nx = st.a00 * x + st.a01 * v + st.b0 * u;
-    v = st.a10 * x + st.a11 * v + st.b1 * u;
-    x = nx;
+    std::array<double, 3> next{};
+    for (std::size_t i = 0; i < 3; ++i)
+      next[i] = st.a[i][0] * s[0] + st.a[i][1] * s[1] + st.a[i][2] * s[2] + st.b[i] * u;
+    s = next;
   }
   return out;
 }
@@ -554,7 +712,7 @@ Result identify(const Recording& recording, const Options& options) {
   std::optional<Refined> best;
   std::string best_start, why_not;
   for (const Start* s : chosen) {
-    Refined r = refine(d, s->c.theta, options);
+    Refined r = refine(d, s->c.theta, options, false);
     if (!r.converged) {
       if (why_not.empty()) why_not = r.why;
       continue;
@@ -565,38 +723,69 @@ Result identify(const Recording& recording, const Options& options) {
     }
   }
   if (!best) return fail("the fit did not converge: " + why_not);
+  Fit& fit = result.fit;
 
-  // The standard errors: cov = s^2 (J^T J)^-1, inverted in the scaled coordinates.
-  const double dof = static_cast<double>(n - kParameters);
+  // The coil's lag: refined from the second-order fit with tau free, from tau = 0 (the bound's
+  // active set lets the data pull it up, or leaves it there). Kept when the F-test of the one
+  // extra parameter rejects tau = 0 at 5 %: F = (RSS_2 - RSS_3) / (RSS_3 / (n - 5)) above
+  // F(0.95; 1, n - 5) = t(0.975, n - 5)^2 (one-sided in effect: tau < 0 is not a lag, so an
+  // ideal plant's recording keeps the lag in about 2.5 % of noise draws, with tau near 0).
+  fit.second_order_rms_residual_m = std::sqrt(best->ev.rss / static_cast<double>(n));
+  if (options.fit_coil_lag) {
+    Refined r = refine(d, best->theta, options, true);
+    if (r.converged && r.theta[coil_tau] > 0.0 && r.ev.rss < best->ev.rss) {
+      const double dof_lag = static_cast<double>(n - kParameters);
+      fit.coil_lag_f = r.ev.rss > 0.0 ? (best->ev.rss - r.ev.rss) / (r.ev.rss / dof_lag)
+                                      : std::numeric_limits<double>::infinity();
+      fit.coil_lag_f_limit = t975(dof_lag) * t975(dof_lag);
+      fit.coil_lag_tested_s = r.theta[coil_tau];
+      if (fit.coil_lag_f > fit.coil_lag_f_limit) {
+        best = r;
+        fit.coil_lag = true;
+      }
+    }
+  }
+  const std::size_t parameters = fit.coil_lag ? kParameters : kParameters - 1;
+
+  // The standard errors: cov = s^2 (J^T J)^-1 over the fitted parameters, inverted in the scaled
+  // coordinates (tau's row and column held out when the lag is not kept).
+  const double dof = static_cast<double>(n - parameters);
   const double s2 = best->ev.rss / dof;
-  Vec4 scale{};
+  Vec scale{};
   for (std::size_t i = 0; i < kParameters; ++i) scale[i] = std::sqrt(best->ev.jtj[i][i]);
-  Mat4 a{};
+  if (!fit.coil_lag) scale[coil_tau] = 1.0;
+  MatP a{};
+  Vec unused{};
   for (std::size_t i = 0; i < kParameters; ++i)
     for (std::size_t j = 0; j < kParameters; ++j) a[i][j] = best->ev.jtj[i][j] / (scale[i] * scale[j]);
-  Mat4 inverse{};
+  if (!fit.coil_lag) hold(a, unused, coil_tau);
+  MatP inverse{};
   for (std::size_t c = 0; c < kParameters; ++c) {
-    Vec4 e{};
+    Vec e{};
     e[c] = 1.0;
     if (!(scale[c] > 0.0) || !cholesky_solve(a, e))
       return fail("the recording does not determine the parameters (J^T J is singular at the fit)");
     for (std::size_t i = 0; i < kParameters; ++i) inverse[i][c] = e[i] / (scale[i] * scale[c]);
   }
-  Fit& fit = result.fit;
+  if (!fit.coil_lag) inverse[coil_tau][coil_tau] = 0.0;
+  fit.parameters = parameters;
   fit.samples = n;
   fit.sample_interval_s = h;
   fit.t_quantile = t975(dof);
   fit.iterations = best->iterations;
   fit.start = best_start;
-  Estimate* estimates[kParameters] = {&fit.omega_rad_s, &fit.zeta, &fit.gain_m_per_duty, &fit.offset_m};
+  Estimate* estimates[kParameters] = {&fit.omega_rad_s, &fit.zeta, &fit.gain_m_per_duty, &fit.offset_m,
+                                      &fit.coil_tau_s};
   for (std::size_t i = 0; i < kParameters; ++i) {
     Estimate& e = *estimates[i];
     e.value = best->theta[i];
     e.std_error = std::sqrt(std::max(0.0, s2 * inverse[i][i]));
     e.low = e.value - fit.t_quantile * e.std_error;
     e.high = e.value + fit.t_quantile * e.std_error;
-    for (std::size_t j = 0; j < kParameters; ++j)
-      fit.correlation[i][j] = inverse[i][j] / std::sqrt(inverse[i][i] * inverse[j][j]);
+    for (std::size_t j = 0; j < kParameters; ++j) {
+      const double norm = std::sqrt(inverse[i][i] * inverse[j][j]);
+      fit.correlation[i][j] = norm > 0.0 ? inverse[i][j] / norm : 0.0;
+    }
   }
   std::vector<double> residuals;
   evaluate(d, best->theta, false, &residuals);

@@ -152,6 +152,8 @@ int run_identify(const IdentifyOptions& options) {
     id.gain_m_per_duty_stderr = fit.gain_m_per_duty.std_error;
     id.offset_m = fit.offset_m.value;
     id.offset_m_stderr = fit.offset_m.std_error;
+    id.coil_tau_s = fit.coil_tau_s.value;
+    id.coil_tau_s_stderr = fit.coil_tau_s.std_error;
     id.correlation_omega_zeta = fit.correlation[identify::omega][identify::zeta];
     id.correlation_omega_gain = fit.correlation[identify::omega][identify::gain];
     id.correlation_zeta_gain = fit.correlation[identify::zeta][identify::gain];
@@ -168,7 +170,8 @@ int run_identify(const IdentifyOptions& options) {
         "end "
         "stops are\nthe default plant's, widened to the positions recorded: set them to the drive's stroke.\n"
         "[identified] holds the estimates and their standard errors (intervals: value +- t_quantile x "
-        "stderr).";
+        "stderr);\ncoil_tau_s is the lag of the coil's current behind the duty (0: not kept), which "
+        "[plant] leaves out.";
     if (std::string bad = write_file(options.out_path, plant_file_text(plant, &id, comment)); !bad.empty())
       return failed("--out: " + bad);
   }
@@ -184,12 +187,19 @@ int run_identify(const IdentifyOptions& options) {
         {"omega_rad_s", &fit.omega_rad_s},
         {"zeta", &fit.zeta},
         {"gain_m_per_duty", &fit.gain_m_per_duty},
-        {"offset_m", &fit.offset_m}};
+        {"offset_m", &fit.offset_m},
+        {"coil_tau_s", &fit.coil_tau_s}};
     for (const auto& [name, e] : estimates) {
       j[name] = e->value;
       j[std::string(name) + "_stderr"] = e->std_error;
       j[std::string(name) + "_interval"] = interval(*e);
     }
+    j["coil_lag"] = fit.coil_lag;
+    j["coil_lag_f"] = fit.coil_lag_f;
+    j["coil_lag_f_limit"] = fit.coil_lag_f_limit;
+    j["coil_lag_tested_s"] = fit.coil_lag_tested_s;
+    j["second_order_rms_residual_m"] = fit.second_order_rms_residual_m;
+    j["parameters"] = fit.parameters;
     j["confidence"] = 0.95;
     j["t_quantile"] = fit.t_quantile;
     j["correlation"] = {{"omega_zeta", fit.correlation[identify::omega][identify::zeta]},
@@ -219,8 +229,20 @@ int run_identify(const IdentifyOptions& options) {
   out += estimate_line("zeta", fit.zeta, "");
   out += estimate_line("gain", fit.gain_m_per_duty, "m per duty");
   out += estimate_line("offset", fit.offset_m, "m");
-  out += format("intervals: value +- t(0.975, n - 4) = %.4f x stderr, assuming white residuals",
-                fit.t_quantile) +
+  if (fit.coil_lag) {
+    out += estimate_line("tau", fit.coil_tau_s, "s");
+    out += format("coil lag tau kept: F = %.4g", fit.coil_lag_f) +
+           format(" > %.4g (5 %% F-test against tau = 0)", fit.coil_lag_f_limit) +
+           format("; without it the RMS residual is %.4g m\n", fit.second_order_rms_residual_m);
+  } else if (fit.coil_lag_f > 0.0) {
+    out += format("coil lag tau: not kept (tau %.3g s", fit.coil_lag_tested_s) +
+           format(", F = %.4g", fit.coil_lag_f) +
+           format(" <= %.4g, the 5 %% F-test): tau = 0\n", fit.coil_lag_f_limit);
+  } else {
+    out += "coil lag tau: not kept (the fit leaves it at 0): tau = 0\n";
+  }
+  out += format("intervals: value +- t(0.975, n - %g)", static_cast<double>(fit.parameters)) +
+         format(" = %.4f x stderr, assuming white residuals", fit.t_quantile) +
          format("; correlation omega-zeta %.3f", fit.correlation[identify::omega][identify::zeta]) +
          format(", omega-gain %.3f", fit.correlation[identify::omega][identify::gain]) +
          format(", zeta-gain %.3f\n", fit.correlation[identify::zeta][identify::gain]);

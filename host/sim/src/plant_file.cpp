@@ -96,7 +96,7 @@ struct IdentifiedField {
   bool required;
   bool non_negative;
 };
-const std::array<IdentifiedField, 16> kIdentifiedFields{{
+const std::array<IdentifiedField, 18> kIdentifiedFields{{
     {"omega_rad_s", &I::omega_rad_s, true, false},
     {"omega_rad_s_stderr", &I::omega_rad_s_stderr, true, true},
     {"zeta", &I::zeta, true, false},
@@ -105,6 +105,8 @@ const std::array<IdentifiedField, 16> kIdentifiedFields{{
     {"gain_m_per_duty_stderr", &I::gain_m_per_duty_stderr, true, true},
     {"offset_m", &I::offset_m, false, false},
     {"offset_m_stderr", &I::offset_m_stderr, false, true},
+    {"coil_tau_s", &I::coil_tau_s, false, true},
+    {"coil_tau_s_stderr", &I::coil_tau_s_stderr, false, true},
     {"correlation_omega_zeta", &I::correlation_omega_zeta, false, false},
     {"correlation_omega_gain", &I::correlation_omega_gain, false, false},
     {"correlation_zeta_gain", &I::correlation_zeta_gain, false, false},

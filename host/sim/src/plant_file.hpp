@@ -40,6 +40,9 @@ struct IdentifiedModel {
   double zeta = 0.0, zeta_stderr = 0.0;
   double gain_m_per_duty = 0.0, gain_m_per_duty_stderr = 0.0;
   double offset_m = 0.0, offset_m_stderr = 0.0;
+  // The coil's lag (tau i' = u - i behind the duty), 0 when the identification did not keep it
+  // (and in files written before it was identified).
+  double coil_tau_s = 0.0, coil_tau_s_stderr = 0.0;
   double correlation_omega_zeta = 0.0, correlation_omega_gain = 0.0, correlation_zeta_gain = 0.0;
   double t_quantile = 0.0;  // the intervals are value -+ t_quantile x stderr (~95 %)
   double rms_residual_m = 0.0;
