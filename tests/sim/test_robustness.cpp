@@ -257,5 +257,51 @@ TEST(RobustnessErrors, WithoutMatplotlibSaysToInstallItAfterTheCsvs) {
   EXPECT_FALSE(std::filesystem::exists(dir / "out" / "robustness_light.png"));
 }
 
+// --profile robust takes its uncertainty set from the --plant file's [identified] table (as
+// `ldm-sim identify --out` writes it) when no flag gives it: the ~95 % interval, t quantile x
+// standard error, relative to the identified value; a flag wins; a set beyond 50 % is refused
+// with the table named.
+TEST(RobustFromIdentified, TheIntervalsOfThePlantFileAreTheSet) {
+  TempDir dir;
+  const auto plant = [&](double omega_stderr) {
+    const auto path = dir / ("plant_" + std::to_string(static_cast<int>(omega_stderr * 10)) + ".toml");
+    write_text(
+        path,
+        "[plant]\nmass_kg = 0.01\nstiffness_n_per_m = 100.0\ndamping_ns_per_m = 0.1\n"
+        "force_constant_n_per_a = 0.3\nresistance_ohm = 3.6\nsupply_v = 12.0\ninductance_h = 0.0\n"
+        "back_emf_v_s_per_m = 0.0\nfriction_n = 0.0\n\n[identified]\nomega_rad_s = 100.0\n"
+        "omega_rad_s_stderr = " +
+            std::to_string(omega_stderr) +
+            "\nzeta = 0.05\nzeta_stderr = 0.0\ngain_m_per_duty = 0.01\n"
+            "gain_m_per_duty_stderr = 1e-5\noffset_m = 0.0\noffset_m_stderr = 0.0\nt_quantile = 2.0\n");
+    return path.string();
+  };
+  const std::string p5 = plant(2.5);  // 2 x 2.5 / 100: omega +-5 %
+  CliResult r = run_sim({"--plant", p5, "--profile", "robust", "--target-mm", "5", "--json"});
+  ASSERT_EQ(r.status, 0) << r.err;
+  auto j = nlohmann::json::parse(r.out, nullptr, false);
+  ASSERT_FALSE(j.is_discarded()) << r.out;
+  EXPECT_NEAR(j["robust"]["omega_pct"].get<double>(), 5.0, 1e-9);
+  EXPECT_EQ(j["robust"]["zeta_pct"].get<double>(), 0.0);
+  EXPECT_EQ(j["robust"]["uncertainty_from"], p5);
+  std::printf("figure robust_from_identified_omega_pct %.6g %% (limit 5)\n",
+              j["robust"]["omega_pct"].get<double>());
+
+  r = run_sim(
+      {"--plant", p5, "--profile", "robust", "--target-mm", "5", "--robust-omega-pct", "7", "--json"});
+  ASSERT_EQ(r.status, 0) << r.err;
+  j = nlohmann::json::parse(r.out, nullptr, false);
+  EXPECT_EQ(j["robust"]["omega_pct"].get<double>(), 7.0);
+  EXPECT_EQ(j["robust"]["zeta_pct"].get<double>(), 0.0);  // still the table's
+
+  r = run_sim({"--plant", plant(30.0), "--profile", "robust", "--target-mm", "5"});
+  EXPECT_EQ(r.status, 2) << r.err;
+  EXPECT_EQ(line_count(r.err), 1) << r.err;
+  EXPECT_NE(r.err.find("the omega uncertainty 60 % is outside 0..50 % (from the [identified] table of"),
+            std::string::npos)
+      << r.err;
+  EXPECT_TRUE(r.out.empty()) << r.out;
+}
+
 }  // namespace
 }  // namespace ldm::sim::test

@@ -267,8 +267,10 @@ SimOptions build(const Flags& f) {
   RunConfig& c = s.run;
 
   c.plant = host::default_plant();
+  std::optional<IdentifiedModel> identified;  // the plant file's [identified] table, if any
   if (was_given(f, "--plant")) {
-    if (auto bad = read_plant_file(f.plant_file, c.plant)) fail("--plant " + f.plant_file + ": " + *bad);
+    if (auto bad = read_plant_file(f.plant_file, c.plant, &identified))
+      fail("--plant " + f.plant_file + ": " + *bad);
   }
   for (const auto& [field, text] : f.plant_values) {
     if (!was_given(f, field->flag)) continue;
@@ -347,10 +349,23 @@ SimOptions build(const Flags& f) {
       fail("--profile robust: plans one move from rest; cannot be combined with --moves");
     c.robust_omega_pct = number_of("--robust-omega-pct", f.robust_omega_pct);
     c.robust_zeta_pct = number_of("--robust-zeta-pct", f.robust_zeta_pct);
+    // Without the flags, a plant file from `ldm-sim identify --out` gives the set: its ~95 %
+    // intervals (t quantile x standard error), relative to the identified values, in %.
+    const bool from_identified =
+        identified && (!was_given(f, "--robust-omega-pct") || !was_given(f, "--robust-zeta-pct"));
+    if (from_identified) {
+      const IdentifiedModel& m = *identified;
+      if (!was_given(f, "--robust-omega-pct"))
+        c.robust_omega_pct = 100.0 * m.t_quantile * m.omega_rad_s_stderr / m.omega_rad_s;
+      if (!was_given(f, "--robust-zeta-pct"))
+        c.robust_zeta_pct = 100.0 * m.t_quantile * m.zeta_stderr / m.zeta;
+      s.robust_from = f.plant_file;
+    }
+    const std::string from = from_identified ? " (from the [identified] table of " + f.plant_file + ")" : "";
     if (std::string bad = robust::check_uncertainty(c.robust_omega_pct, 0.0); !bad.empty())
-      fail("--robust-omega-pct: " + bad);
+      fail("--robust-omega-pct: " + bad + from);
     if (std::string bad = robust::check_uncertainty(0.0, c.robust_zeta_pct); !bad.empty())
-      fail("--robust-zeta-pct: " + bad);
+      fail("--robust-zeta-pct: " + bad + from);
     // The robust move lasts about two periods of the slowest plant of the set at most.
     const double w_low = spec.omega_urad_s * 1e-6 * (1.0 - c.robust_omega_pct / 100.0);
     parts.push_back({"--profile", std::round(2.0 * 2.0 * std::numbers::pi / w_low / c.tick_s)});
@@ -531,16 +546,22 @@ Method: output-error least squares on the exact discrete model (the matrix expon
 interval), Levenberg-Marquardt over omega, zeta, gain and offset, started from linear ARX fits
 x[k+1] = a1 x[k] + a2 x[k-1] + b1 u[k] + b2 u[k-1] + c (on every 1st, 2nd, 4th, ... sample; their
 discrete poles give omega and zeta) and a coarse grid over 5..500 rad/s; the lowest residual wins.
-Standard errors from the Jacobian: cov = s^2 (J^T J)^-1, s^2 = RSS / (n - 4); intervals value
-+- t(0.975, n - 4) x stderr. They assume white residuals: the residuals' lag-1 autocorrelation is
+Then a coil lag: the force follows the duty through tau i' = u - i (a coil's L / R; the back-EMF
+through the inductance has the same four coefficients, so it is part of the lag and zeta), fitted
+as a fifth parameter from the four-parameter fit, 0 <= tau <= 1 / w, and kept only when an F-test
+at 5 % rejects tau = 0 (else tau = 0). Standard errors from the Jacobian: cov = s^2 (J^T J)^-1,
+s^2 = RSS / (n - p), p = 4 or 5; intervals value +- t(0.975, n - p) x stderr. They assume white
+residuals: the residuals' lag-1 autocorrelation is
 printed, with a note when it is far from 0 (the model misses part of the response, or the sensor's
 noise is coloured: the intervals are then too narrow).
 --out plant.toml: a plant file for ldm-sim --plant (and ldm-node, ldmd): the ideal plant with the
 identified dynamics on the default plant's mass (0.01 kg), resistance (3.6 ohm) and supply (12 V),
 which the ideal model's response does not depend on (stiffness m w^2, damping 2 zeta sqrt(k m),
 force constant g k R / V; inductance, back-EMF and friction 0; the default plant's end stops,
-widened to the positions recorded), and an [identified] table with the estimates, their standard
-errors and correlations, and the CSV's name.
+widened to the positions recorded), and an [identified] table with the estimates (tau too), their
+standard errors and correlations, and the CSV's name. ldm-sim --plant plant.toml --profile robust
+takes its uncertainty set from that table (the ~95 % intervals) unless --robust-omega-pct or
+--robust-zeta-pct gives it.
 --tick-us: the firmware tick the calibration (omega, zeta, gain in the firmware's units) is checked
 and reported at; default the recording's sample interval when it is a whole 20..1000 us, else 100.
 Exit status: 0; 2 for bad input (one line naming the problem: unreadable file, missing column,
@@ -600,9 +621,12 @@ ParseResult parse(int argc, const char* const* argv) {
       "the optimal move input-shaped",
       move_group);
   add("--robust-omega-pct", f.robust_omega_pct, "P",
-      "--profile robust: the model's omega may be off by up to +-P % (0..50, default 10)", move_group);
+      "--profile robust: the model's omega may be off by up to +-P % (0..50; default: the ~95 % interval of "
+      "the --plant file's [identified] table, else 10)",
+      move_group);
   add("--robust-zeta-pct", f.robust_zeta_pct, "Z",
-      "--profile robust: the model's zeta may be off by up to +-Z % (0..50, default 0)", move_group);
+      "--profile robust: the model's zeta may be off by up to +-Z % (0..50; default: as for omega, else 0)",
+      move_group);
   add("--t1-ms", f.t1_ms, "MS", "first stage of dual/triple/quadruple (default 20, the paper's)", move_group);
   add("--t2-ms", f.t2_ms, "MS", "reversal stage of triple/quadruple (default 8)", move_group);
   add("--t3-ms", f.t3_ms, "MS", "second drive stage of quadruple (default 2)", move_group);

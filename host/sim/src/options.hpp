@@ -15,6 +15,9 @@ struct SimOptions {
   std::string profile_name;  // single|dual|triple|quadruple|optimal|stages
   std::string csv_path;      // empty: no CSV
   bool json = false;
+  // --profile robust: the plant file whose [identified] table gave the uncertainty (empty: the
+  // flags or their defaults did).
+  std::string robust_from;
 };
 
 struct PaperOptions {

@@ -125,6 +125,7 @@ nlohmann::json json_report(const SimOptions& options, const RunResult& result,
   if (c.kind == ProfileKind::robust) {
     j["robust"] = {{"omega_pct", c.robust_omega_pct},
                    {"zeta_pct", c.robust_zeta_pct},
+                   {"uncertainty_from", options.robust_from.empty() ? "flags" : options.robust_from},
                    {"design_settling_s", result.robust.design_settle_s},
                    {"block_s", result.robust.block_s},
                    {"design_plants", result.robust.design_plants},
@@ -200,7 +201,10 @@ std::string summary_text(const SimOptions& options, const RunResult& result,
   }
   if (c.kind == ProfileKind::robust) {
     out += format("robust profile for omega +-%g %%", c.robust_omega_pct) +
-           format(", zeta +-%g %% of the model's: ", c.robust_zeta_pct) +
+           format(", zeta +-%g %% of the model's", c.robust_zeta_pct) +
+           (options.robust_from.empty() ? std::string{}
+                                        : " (the [identified] table of " + options.robust_from + ")") +
+           ": " +
            format("every one of %g sampled plants settled by ",
                   static_cast<double>(result.robust.design_plants)) +
            format("%.1f ms from its first stage", result.robust.design_settle_s * 1e3) +
