@@ -40,21 +40,7 @@ std::string num(double v) {
   return text;
 }
 
-// The lightly damped plant of ldm-sim robustness (w = sqrt(k / m) = 100 rad/s, zeta = 0.05,
-// Kf V / (R k) = 10 mm per full duty), the ideal model.
-host::PlantParams light_plant() {
-  host::PlantParams p = host::default_plant();
-  p.mass_kg = 0.01;
-  p.stiffness_n_per_m = 100.0;
-  p.damping_ns_per_m = 0.1;
-  p.force_constant_n_per_a = 0.3;
-  p.resistance_ohm = 3.6;
-  p.supply_v = 12.0;
-  p.inductance_h = 0.0;
-  p.back_emf_v_s_per_m = 0.0;
-  p.friction_n = 0.0;
-  return p;
-}
+host::PlantParams light_plant() { return host::light_plant(); }
 
 struct Outcome {
   double settling_s = std::numeric_limits<double>::infinity();  // from the command

@@ -57,18 +57,9 @@ struct PlantCase {
 // so the doubles are the very ones `ldm-sim` computes from the same flags.
 std::vector<PlantCase> plants() {
   PlantCase def{"default", "default plant", host::default_plant(), 10.0 * 1e-3, 500.0 * 1e-3, 500.0};
-  // w = sqrt(k / m) = 100 rad/s, zeta = c / (2 sqrt(k m)) = 0.05, gain Kf V / (R k) = 10 mm per
-  // full duty; the ideal model (tests/sim/test_shaping.cpp's kLight).
-  host::PlantParams light = host::default_plant();
-  light.mass_kg = 0.01;
-  light.stiffness_n_per_m = 100.0;
-  light.damping_ns_per_m = 0.1;
-  light.force_constant_n_per_a = 0.3;
-  light.resistance_ohm = 3.6;
-  light.supply_v = 12.0;
-  light.inductance_h = 0.0;
-  light.back_emf_v_s_per_m = 0.0;
-  light.friction_n = 0.0;
+  // w 100 rad/s, zeta 0.05, 10 mm per full duty, the ideal model (host::light_plant(): the same
+  // doubles as the flags of tests/sim/test_shaping.cpp's kLight give).
+  const host::PlantParams light = host::light_plant();
   PlantCase lt{"light", "lightly damped plant", light, 5.0 * 1e-3, 1000.0 * 1e-3, 1000.0};
   return {def, lt};
 }

@@ -69,6 +69,11 @@ PlantParams plant_from_dynamics(double omega_rad_s, double zeta, double gain_m_p
                                 double mass_kg = 0.010, double resistance_ohm = 3.6, double supply_v = 12.0);
 // The paper's "highest possible" first-stage duty, fitted together with the default plant.
 double default_duty_max();
+// The lightly damped plant of `ldm-sim robustness` and the robust-move and identification tests:
+// mass 0.01 kg, stiffness 100 N/m, damping 0.1 N s/m (w = sqrt(k / m) = 100 rad/s, zeta =
+// c / (2 sqrt(k m)) = 0.05), force constant 0.3 N/A on 3.6 ohm at 12 V (Kf V / (R k) = 10 mm per
+// full duty); the ideal model (no inductance, back-EMF or friction), the default plant's stops.
+PlantParams light_plant();
 
 enum class PwmModel { averaged, switching };
 
