@@ -30,34 +30,8 @@ std::string format(const char* pattern, double value) {
   return text;
 }
 
-// The whole file, or why it cannot be read. Pipes are read like files; directories and devices
-// are refused by name.
-std::string read_file(const std::string& path, std::string& text) {
-  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC | O_NOCTTY);
-  if (fd < 0) return std::string("cannot open: ") + std::strerror(errno);
-  struct Closer {
-    int fd;
-    ~Closer() { ::close(fd); }
-  } closer{fd};
-  struct stat info {};
-  if (::fstat(fd, &info) != 0) return std::string("cannot read: ") + std::strerror(errno);
-  if (S_ISDIR(info.st_mode)) return "is a directory, not a CSV file";
-  if (S_ISCHR(info.st_mode) || S_ISBLK(info.st_mode)) return "is a device, not a CSV file";
-  if (S_ISSOCK(info.st_mode)) return "is a socket, not a CSV file";
-  text.clear();
-  char buffer[1 << 16];
-  for (;;) {
-    const ssize_t n = ::read(fd, buffer, sizeof buffer);
-    if (n < 0) {
-      if (errno == EINTR) continue;
-      return std::string("cannot read: ") + std::strerror(errno);
-    }
-    if (n == 0) break;
-    text.append(buffer, static_cast<std::size_t>(n));
-  }
-  if (text.find('\0') != std::string::npos) return "contains NUL bytes, not a CSV text file";
-  return {};
-}
+// A recording of 2e6 ticks (ldm-sim's longest run) is about 200 MB of CSV.
+constexpr std::size_t kMaxCsvBytes = std::size_t{1} << 30;
 
 // Writes `text` to `path` through a temporary file next to it, renamed over it: a failed write
 // leaves no partial plant file. The reason on failure.
@@ -107,7 +81,8 @@ int run_identify(const IdentifyOptions& options) {
     return 1;
   };
   std::string text;
-  if (std::string bad = read_file(path, text); !bad.empty()) return bad_input(bad);
+  if (auto bad = read_text_file(path, {"a CSV file", "a CSV text file", kMaxCsvBytes, "1 GiB"}, text))
+    return bad_input(*bad);
   identify::Recording recording;
   if (std::string bad = identify::parse_csv(text, recording); !bad.empty()) return bad_input(bad);
   text.clear();

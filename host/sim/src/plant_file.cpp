@@ -47,12 +47,13 @@ std::string format_value(double value) {
   return text;
 }
 
-// A plant file is a few hundred bytes; anything past this is not one (and /dev/zero never ends).
+// A plant file is a few hundred bytes; anything past this is not one.
 constexpr std::size_t kMaxFileBytes = 1 << 20;
 
-// The whole text of the file at `path` into `text`, or why it cannot be a plant file. Pipes
-// (`--plant <(...)`) are read like files; directories and devices are refused by name.
-std::optional<std::string> read_text(const std::string& path, std::string& text) {
+}  // namespace
+
+std::optional<std::string> read_text_file(const std::string& path, const TextFileKind& kind,
+                                          std::string& text) {
   const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC | O_NOCTTY);
   if (fd < 0) return std::string("cannot open: ") + std::strerror(errno);
   struct Closer {
@@ -61,11 +62,12 @@ std::optional<std::string> read_text(const std::string& path, std::string& text)
   } closer{fd};
   struct stat info {};
   if (::fstat(fd, &info) != 0) return std::string("cannot read: ") + std::strerror(errno);
-  if (S_ISDIR(info.st_mode)) return "is a directory, not a plant file";
-  if (S_ISCHR(info.st_mode) || S_ISBLK(info.st_mode)) return "is a device, not a plant file";
-  if (S_ISSOCK(info.st_mode)) return "is a socket, not a plant file";
+  const std::string not_one = std::string(", not ") + kind.what;
+  if (S_ISDIR(info.st_mode)) return "is a directory" + not_one;
+  if (S_ISCHR(info.st_mode) || S_ISBLK(info.st_mode)) return "is a device" + not_one;
+  if (S_ISSOCK(info.st_mode)) return "is a socket" + not_one;
   text.clear();
-  char buffer[4096];
+  char buffer[1 << 16];
   for (;;) {
     const ssize_t n = ::read(fd, buffer, sizeof buffer);
     if (n < 0) {
@@ -74,11 +76,13 @@ std::optional<std::string> read_text(const std::string& path, std::string& text)
     }
     if (n == 0) break;
     text.append(buffer, static_cast<std::size_t>(n));
-    if (text.size() > kMaxFileBytes) return "larger than 1 MiB, not a plant file";
+    if (text.size() > kind.max_bytes) return std::string("larger than ") + kind.max_text + not_one;
   }
-  if (text.find('\0') != std::string::npos) return "contains NUL bytes, not a TOML text file";
+  if (text.find('\0') != std::string::npos) return std::string("contains NUL bytes, not ") + kind.text_kind;
   return std::nullopt;
 }
+
+namespace {
 
 std::string describe(const toml::source_region& where) {
   std::ostringstream os;
@@ -205,7 +209,8 @@ std::optional<std::string> check_plant_value(const PlantField& field, double val
 std::optional<std::string> read_plant_file(const std::string& path, host::PlantParams& plant,
                                            std::optional<IdentifiedModel>* identified) {
   std::string text;
-  if (auto bad = read_text(path, text)) return bad;
+  if (auto bad = read_text_file(path, {"a plant file", "a TOML text file", kMaxFileBytes, "1 MiB"}, text))
+    return bad;
   toml::table doc;
   try {
     doc = toml::parse(text, path);

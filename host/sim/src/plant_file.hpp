@@ -3,6 +3,7 @@
 // an optional [identified] table, as `ldm-sim identify --out` writes it) and its writer.
 #pragma once
 
+#include <cstddef>
 #include <optional>
 #include <span>
 #include <string>
@@ -50,6 +51,21 @@ struct IdentifiedModel {
   double samples = 0.0;
   double sample_interval_s = 0.0;
 };
+
+// What a text file read by read_text_file is for, in its messages: "is a directory, not <what>",
+// "larger than <max_text>, not <what>", "contains NUL bytes, not <text_kind>".
+struct TextFileKind {
+  const char* what;       // "a plant file"
+  const char* text_kind;  // "a TOML text file"
+  std::size_t max_bytes;  // a pipe from a generator that never ends is cut off here
+  const char* max_text;   // "1 MiB"
+};
+
+// The whole text of the file at `path` into `text`, or one line naming why it cannot be one:
+// cannot open or read (with the system's reason), a directory, a device or a socket, more than
+// kind.max_bytes, NUL bytes. Pipes (`<(...)`) are read like files.
+std::optional<std::string> read_text_file(const std::string& path, const TextFileKind& kind,
+                                          std::string& text);
 
 // Reads the [plant] table of a TOML file over `plant` (keys it does not give keep their value),
 // and its [identified] table, if any, into `identified` (when given; else the table is checked
