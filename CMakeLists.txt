@@ -49,6 +49,15 @@ endif()
 add_subdirectory(firmware)
 add_subdirectory(hal)
 add_subdirectory(host)
+if(LDM_SANITIZE)
+  # The numerical libraries the slowest tests spend their time in (the plant's integrator, the
+  # simulator's loop, the identification's fits, the robust planner's searches) at -O1, as
+  # AddressSanitizer's documentation advises for speed: about ten times faster than -O0, the same
+  # checks. The tests themselves stay at -O0 (quicker to build, and nothing inlined away).
+  foreach(lib ldm_plant ldm_sim ldm_identify ldm_robust ldm_analysis ldm_shaping)
+    target_compile_options(${lib} PRIVATE -O1)
+  endforeach()
+endif()
 if(LDM_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)
