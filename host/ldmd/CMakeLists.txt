@@ -5,7 +5,7 @@ find_package(tomlplusplus REQUIRED)
 
 add_library(ldmd_config STATIC src/config.cpp)
 target_include_directories(ldmd_config PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src)
-target_link_libraries(ldmd_config PUBLIC ldm_firmware PRIVATE tomlplusplus::tomlplusplus)
+target_link_libraries(ldmd_config PUBLIC ldm_firmware PRIVATE ldm_sim tomlplusplus::tomlplusplus)
 
 # The board (bridge, App, node) and its tick, shared with the concurrency test.
 add_library(ldmd_board INTERFACE)

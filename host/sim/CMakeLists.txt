@@ -6,7 +6,7 @@ find_package(nlohmann_json REQUIRED)
 
 add_library(ldm_sim STATIC src/runner.cpp)
 target_include_directories(ldm_sim PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
-target_link_libraries(ldm_sim PUBLIC ldm_firmware ldm_hal_fake ldm_plant ldm_analysis ldm_shaping ldm_robust)
+target_link_libraries(ldm_sim PUBLIC ldm_firmware ldm_hal_fake ldm_plant ldm_analysis ldm_shaping ldm_robust PRIVATE ldm_host_text)
 
 # The plant file reader (TOML), for ldm-sim and ldm-node.
 add_library(ldm_plant_file STATIC src/plant_file.cpp)

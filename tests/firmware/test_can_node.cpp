@@ -693,6 +693,57 @@ TEST(CanNodeRobust, NotAtRestIsBusyFaultedIsFaultedAndNothingIsAsked) {
   EXPECT_NEAR(r.x_mm(), 1.0, 0.002);
 }
 
+// With a static curve (AppConfig::curve) the robust Move's hold check is the curve's, and the ask
+// carries the curve for the host planner's request: here a table of 20 mm per full duty, where
+// the model's gain (66.7) would hold 15 mm at 22.5 % (within the 60 % limit), the curve needs 75 %.
+TEST(CanNodeRobust, WithACurveTheHoldCheckAndTheAskAreTheCurves) {
+  const CurvePoint points[] = {{Duty::from_q16(-32'768), PositionNm{-10'000'000}},
+                               {Duty::from_q16(32'768), PositionNm{10'000'000}}};
+  const Curve curve = make_curve(points).value();
+  const Model model = make_model(ModelSpec{50'000'000, 300'000, 66'666'667, 100}).value();
+  hal::FakeClock clock;
+  hal::FakeBridge bridge{clock, 65536};
+  hal::SpinLock lock;
+  Dog dog;
+  TestApp app{bridge, dog, lock, model, AppConfig{Duty::from_centi_pct(6000), Ticks{4}, Ticks{0}, &curve}};
+  app.start();
+  Store store;
+  Node<TestApp, Store, FakePlanner> node{app, params_for(kNode), store};
+  node.robust_planner().answer_as = RobustState::refused;
+  Port port;
+  const auto errors = [&] {
+    std::vector<Error> out;
+    for (const CanFrame& f : port.sent)
+      if (f.id == frame_id(kNode, Cmd::error)) out.push_back(decode<Error>(f).msg);
+    port.sent.clear();
+    return out;
+  };
+  const auto tick = [&](int n) {
+    for (int i = 0; i < n; ++i) {
+      app.on_tick();
+      app.poll();
+      node.poll(port);
+      clock.advance();
+    }
+  };
+  tick(2);
+  errors();
+  node.receive(encode(kNode, Move{15'000, 5, 10, 0}));
+  tick(1);
+  auto e = errors();
+  ASSERT_EQ(e.size(), 1u);
+  EXPECT_EQ(e[0].reason, Reason::not_holdable);
+  EXPECT_TRUE(node.robust_planner().asks.empty());
+  node.receive(encode(kNode, Move{5'000, 5, 10, 0}));
+  tick(2);
+  ASSERT_EQ(node.robust_planner().asks.size(), 1u);
+  EXPECT_EQ(node.robust_planner().asks[0].curve, &curve);
+  EXPECT_EQ(node.robust_planner().asks[0].target.nm(), 5'000'000);
+  e = errors();
+  ASSERT_EQ(e.size(), 1u);
+  EXPECT_EQ(e[0].reason, Reason::infeasible);  // the fake planner's refusal
+}
+
 // The planner's refusal is the Error (its reason and detail), and nothing moves; a refusal for
 // a solver failure likewise (plan_failed 256, the host planner's).
 TEST(CanNodeRobust, APlannerRefusalIsTheErrorAndNothingMoves) {

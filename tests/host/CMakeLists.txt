@@ -42,6 +42,14 @@ target_compile_definitions(test_calibrate_socket PRIVATE LDM_NODE_EXE="$<TARGET_
   LDMCTL_EXE="$<TARGET_FILE:ldmctl>")
 add_dependencies(test_calibrate_socket ldm-node ldmctl)
 
+# ldm-node --curve end to end without a kernel: ldmctl --socket moves against ldm-node --socket on
+# a bent plant, with the plant's measured static curve and without.
+ldm_add_test(test_node_curve SOURCES test_node_curve.cpp
+  LIBS ldm_plant ldm_sim nlohmann_json::nlohmann_json)
+target_compile_definitions(test_node_curve PRIVATE LDM_NODE_EXE="$<TARGET_FILE:ldm-node>"
+  LDMCTL_EXE="$<TARGET_FILE:ldmctl>")
+add_dependencies(test_node_curve ldm-node ldmctl)
+
 # The robust profile end to end without a kernel: ldmctl --socket against ldm-node --socket.
 add_test(NAME robust_socket COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test_robust_socket.sh $<TARGET_FILE:ldmctl>
                                     $<TARGET_FILE:ldm-node>)

@@ -12,6 +12,7 @@
 #include <chrono>
 #include <cmath>
 #include <condition_variable>
+#include <cstdio>
 #include <memory>
 #include <mutex>
 #include <thread>
@@ -98,6 +99,36 @@ TEST(RobustPlannerHost, TheAskBecomesTheRequestInSiUnits) {
   EXPECT_DOUBLE_EQ(r.start_m, 0.001);
   EXPECT_DOUBLE_EQ(r.target_m, -0.0025);
   EXPECT_EQ(r.max_stages, Profile::kCapacity);
+}
+
+// With the App's static curve (the ask's): the start and the target mapped onto the model's line
+// through the curve's duties (plan_on_curve's map), so the plan's hold is the curve's; a target
+// the curve cannot hold within the limit is not_holdable (the linear gain would hold it).
+TEST(RobustPlannerHost, WithACurveTheRequestIsMappedThroughItsDuties) {
+  const CurvePoint points[] = {{Duty::from_q16(-32'768), PositionNm{-10'000'000}},
+                               {Duty::from_q16(0), PositionNm{0}},
+                               {Duty::from_q16(32'768), PositionNm{16'000'000}}};
+  const Curve curve = make_curve(points).value();
+  can::RobustAsk a = ask_for(8'000'000, -5'000'000);
+  a.curve = &curve;
+  const robust::RobustRequest r = node::robust_request(a);
+  // 8 mm on the upper segment (32 mm per full duty): 25 % hold; -5 mm on the lower (20): -25 %.
+  EXPECT_NEAR(r.target_m / r.gain_m_per_duty, 0.25, 1e-12);
+  EXPECT_NEAR(r.start_m / r.gain_m_per_duty, -0.25, 1e-12);
+  std::printf("figure robust_request_curve_hold_error %.3g duty (limit 1e-12)\n",
+              std::fabs(r.target_m / r.gain_m_per_duty - 0.25));
+  const can::RobustAnswer ans = node::robust_answer(a, plan_of(r, {{0.5, 40}}));
+  ASSERT_EQ(ans.reason, can::Reason::none);
+  EXPECT_EQ(ans.profile[ans.profile.size() - 1].duty.q16(), 16'384) << "the curve's hold of 8 mm";
+  // 30 mm needs 68.75 % by the curve (its upper segment extended), beyond the 57.97 % limit; by
+  // the linear gain 45 %, holdable.
+  a.target = PositionNm{30'000'000};
+  robust::RobustPlan infeasible;
+  infeasible.bad_input = true;
+  infeasible.error = "no";
+  EXPECT_EQ(node::robust_answer(a, infeasible).reason, can::Reason::not_holdable);
+  a.curve = nullptr;
+  EXPECT_EQ(node::robust_answer(a, infeasible).reason, can::Reason::infeasible);
 }
 
 // A plan: the stages in Q16 (rounded, within the limit), their ticks, the last holding; a refusal:

@@ -290,14 +290,17 @@ struct BadCase {
   const char* expect;  // in the message
 };
 
-TEST(LdmdConfig, EveryBadFileIsOneMessageNamingTheLineAndKey) {
-  const std::string ok_bridge = R"([bridge]
+// A minimal valid file (6 lines): a software PWM, a DIR line, a socket.
+const std::string kOkBridge = R"([bridge]
 style = "pwm_dir"
 pwm = { kind = "software", chip = "gpiochip0", line = 3 }
 direction = { chip = "gpiochip0", line = "dir" }
 [socket]
 path = "/tmp/x.sock"
 )";
+
+TEST(LdmdConfig, EveryBadFileIsOneMessageNamingTheLineAndKey) {
+  const std::string& ok_bridge = kOkBridge;
   ldm::ldmd::DaemonConfig c;
   ASSERT_FALSE(ldm::ldmd::parse_config(ok_bridge, "t.toml", c));
   EXPECT_EQ(c.bridge.pwm.kind, ldm::ldmd::DutyOutputConfig::Kind::software);
@@ -337,6 +340,103 @@ path = "/tmp/x.sock"
     EXPECT_NE(bad->find(bc.expect), std::string::npos) << "got: " << *bad << "\nwanted: " << bc.expect;
     EXPECT_EQ(bad->find('\n'), std::string::npos) << *bad;
   }
+}
+
+// [model] curve: the points in the firmware's units (duties rounded to Q16, rests to whole nm),
+// TOML integers and floats alike; the documented example's (commented out) table is valid.
+TEST(LdmdConfig, ACurveParsesToTheFirmwaresQ16AndNmPoints) {
+  const std::string text =
+      kOkBridge + "[model]\ncurve = [[-30, -18.5], [0, 0], [12.5, 7.25], [30.0, 18.500001]]\n";
+  ldm::ldmd::DaemonConfig c;
+  const auto bad = ldm::ldmd::parse_config(text, "t.toml", c);
+  ASSERT_FALSE(bad) << *bad;
+  ASSERT_TRUE(c.model.curve);
+  const ldm::Curve& t = *c.model.curve;
+  ASSERT_EQ(t.size(), 4u);
+  // -30 % = -19660.8 -> -19661; 12.5 % = 8192 exactly; 18.500001 mm = 18500001 nm.
+  const std::int32_t duty_q16[] = {-19'661, 0, 8'192, 19'661};
+  const std::int32_t rest_nm[] = {-18'500'000, 0, 7'250'000, 18'500'001};
+  int wrong = 0;
+  for (std::size_t i = 0; i < t.size(); ++i) {
+    EXPECT_EQ(t.point(i).duty.q16(), duty_q16[i]) << "point " << i + 1;
+    EXPECT_EQ(t.point(i).rest.nm(), rest_nm[i]) << "point " << i + 1;
+    wrong += t.point(i).duty.q16() != duty_q16[i] || t.point(i).rest.nm() != rest_nm[i] ? 1 : 0;
+  }
+  std::printf("figure ldmd_config_curve_points_wrong %d points (limit 0)\n", wrong);
+  // Without the key: none (the linear gain).
+  ldm::ldmd::DaemonConfig none;
+  ASSERT_FALSE(ldm::ldmd::parse_config(kOkBridge, "t.toml", none));
+  EXPECT_FALSE(none.model.curve);
+
+  // The example's commented-out table, uncommented.
+  std::ifstream in(example_path());
+  std::ostringstream os;
+  os << in.rdbuf();
+  std::string example = os.str();
+  const std::size_t at = example.find("# curve = [[");
+  ASSERT_NE(at, std::string::npos) << "ldmd.example.toml documents no curve";
+  example.erase(at, 2);
+  ldm::ldmd::DaemonConfig ex;
+  const auto ex_bad = ldm::ldmd::parse_config(example, "ldmd.example.toml", ex);
+  ASSERT_FALSE(ex_bad) << *ex_bad;
+  ASSERT_TRUE(ex.model.curve);
+  std::printf("figure ldmd_example_curve_points %zu points (limit 2..16)\n", ex.model.curve->size());
+  EXPECT_GE(ex.model.curve->size(), 2u);
+}
+
+// Every bad table is one line naming the key (and the point, on its line) and the problem.
+TEST(LdmdConfig, EveryBadCurveIsOneMessageNamingTheKeyAndTheProblem) {
+  std::string seventeen = "[";
+  for (int i = 0; i < 17; ++i)
+    seventeen += (i ? ", [" : "[") + std::to_string(i) + ", " + std::to_string(i) + "]";
+  seventeen += "]";
+  const std::string m = kOkBridge + "[model]\n";  // [model] on line 7, the curve on line 8
+  const BadCase cases[] = {
+      {m + "curve = 5\n", "t.toml: line 8: model.curve: must be an array of [DUTY_PCT, MM] pairs"},
+      {m + "curve = [[0, 0]]\n", "line 8: model.curve: 1 points: a curve needs at least 2 points"},
+      {m + "curve = []\n", "model.curve: 0 points: a curve needs at least 2 points"},
+      {m + "curve = " + seventeen + "\n", "model.curve: 17 points: a curve holds at most 16 points"},
+      {m + "curve = [[0, 0], [10]]\n", "model.curve: point 2: must be an array of [DUTY_PCT, MM] pairs"},
+      {m + "curve = [[0, 0], 10]\n", "model.curve: point 2: must be an array of [DUTY_PCT, MM] pairs"},
+      {m + "curve = [[0, 0], [10, 5, 1]]\n",
+       "model.curve: point 2: must be an array of [DUTY_PCT, MM] pairs"},
+      {m + "curve = [[\"a\", 0], [10, 5]]\n", "model.curve: point 1: the duty is not a number (percent)"},
+      {m + "curve = [[0, 0], [10, \"5\"]]\n", "model.curve: point 2: the rest is not a number (mm)"},
+      {m + "curve = [[0, 0], [10, nan]]\n", "model.curve: point 2: the rest is not a finite number (mm)"},
+      {m + "curve = [\n  [0, 0],\n  [10, 5],\n  [10, 6],\n]\n",
+       "t.toml: line 11: model.curve: point 3 (10 %, 6 mm): duties must increase strictly"},
+      {m + "curve = [[0, 0], [10, 5], [20, 4]]\n",
+       "model.curve: point 3 (20 %, 4 mm): rest positions must increase strictly with duty"},
+      {m + "curve = [[0, 0], [120, 5]]\n", "model.curve: point 2 (120 %, 5 mm): a duty is beyond +-100 %"},
+      {m + "curve = [[0, 0], [10, 2000]]\n",
+       "model.curve: point 2 (10 %, 2000 mm): a rest position is beyond"},
+      {m + "curve = [[0, 0], [10, 0.00001]]\n",
+       "model.curve: point 2 (10 %, 1e-05 mm): a segment's slope is outside"},
+      {m + "curve = [[-10, 550], [10, 650]]\n",
+       "line 8: model.curve: the end segments extended to +-100 % duty reach beyond"},
+      {m + "kurve = [[0, 0], [10, 5]]\n",
+       "model.kurve: unknown key (known here: plant, omega_rad_s, zeta, "
+       "gain_mm_per_duty, duty_limit_pct, curve)"},
+  };
+  for (const BadCase& bc : cases) {
+    ldm::ldmd::DaemonConfig out;
+    const auto bad = ldm::ldmd::parse_config(bc.text, "t.toml", out);
+    ASSERT_TRUE(bad) << bc.text;
+    EXPECT_NE(bad->find(bc.expect), std::string::npos) << "got: " << *bad << "\nwanted: " << bc.expect;
+    EXPECT_EQ(bad->find('\n'), std::string::npos) << *bad;
+  }
+  std::printf("figure ldmd_config_bad_curves %zu files, one line each (limit >= 17)\n", std::size(cases));
+
+  // `ldmd --check` (and a start) reports it as every other configuration error: one line, exit 2.
+  TempDir dir;
+  const std::string path = (dir / "bad-curve.toml").string();
+  std::ofstream(path) << m + "curve = [[0, 0], [10, 5], [5, 6]]\n";
+  const ldm::sim::test::CliResult r = ldm::sim::test::run_sim({"--config", path, "--check"});
+  EXPECT_EQ(r.status, 2) << r.err;
+  EXPECT_EQ(r.err, "ldmd: " + path +
+                       ": line 8: model.curve: point 3 (5 %, 6 mm): duties must increase strictly "
+                       "(no duplicates)\n");
+  EXPECT_EQ(r.out, "");
 }
 
 }  // namespace

@@ -242,6 +242,8 @@ class App {
   const Profile& last_plan() const { return last_plan_; }
   TickStamp last_plan_start() const { return last_plan_start_; }
   const Model& model() const { return model_; }
+  // Any context: AppConfig::curve (nullptr: the model's linear gain).
+  const Curve* curve() const { return est_.curve(); }
   Duty limit() const { return sched_.limit(); }
   // Tick context (or with the tick stopped): the estimator's state.
   State estimate() const { return est_.state(); }

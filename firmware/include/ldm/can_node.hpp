@@ -27,6 +27,7 @@
 #include "ldm/app.hpp"
 #include "ldm/can_protocol.hpp"
 #include "ldm/command.hpp"
+#include "ldm/curve.hpp"
 #include "ldm/hal/can.hpp"
 #include "ldm/hal/current_sense.hpp"
 #include "ldm/mailbox.hpp"
@@ -105,12 +106,17 @@ struct NoParamStore {
 // plan on the host (host/node's ThreadedRobustPlanner, on a worker thread). No heap, no virtual
 // call: the node holds its planner by value.
 //
-// What the node asks: the App's calibration and limit, the rest it starts from, the target and the
-// set (omega within +-omega_pct %, zeta within +-zeta_pct % of the calibration's).
+// What the node asks: the App's calibration (its model and its static curve, if any) and limit,
+// the rest it starts from, the target and the set (omega within +-omega_pct %, zeta within
+// +-zeta_pct % of the calibration's).
 struct RobustAsk {
   ModelSpec model{};
+  // The App's static curve (AppConfig::curve: it outlives the App and never changes), or nullptr.
+  // With one, a position's duty is the curve's (its hold and the planner's map onto the model's
+  // line, plan_on_curve), else position / gain.
+  const Curve* curve = nullptr;
   Duty limit{};
-  PositionNm start{};  // at rest here, held by start / gain
+  PositionNm start{};  // at rest here, held by the curve's duty for it, or start / gain
   PositionNm target{};
   std::uint8_t omega_pct = 0;  // 0..kMaxRobustPct
   std::uint8_t zeta_pct = 0;
@@ -510,11 +516,13 @@ class Node {
     }
   }
 
-  // The nearest holdable position: |hold| < limit.
+  // The nearest holdable position: |hold| < limit (the rests of the duties just inside it, by the
+  // App's calibration: the curve's, which need not be symmetric, or the model's gain).
   std::int32_t holdable(std::int64_t nm) const {
-    const Model& m = app_.model();
-    const std::int64_t edge = m.rest_nm(Duty::from_q16(app_.limit().q16() - 1));
-    return static_cast<std::int32_t>(nm > edge ? edge : nm < -edge ? -edge : nm);
+    const std::int32_t inside = app_.limit().q16() - 1;
+    const std::int64_t high = app_.rest_nm(Duty::from_q16(inside));
+    const std::int64_t low = app_.rest_nm(Duty::from_q16(-inside));
+    return static_cast<std::int32_t>(nm > high ? high : nm < low ? low : nm);
   }
   void stop() {
     Command c;
@@ -603,9 +611,8 @@ class Node {
       if (st.state == AppState::fault) return error(Cmd::move, Reason::faulted, 0);
       const Model& m = app_.model();
       const PositionNm target{mv.target_um * 1000};
-      const std::int64_t hold_q16 =
-          fx::div_round(std::int64_t{target.nm()} * Duty::kOne, m.spec().gain_nm_per_duty);
-      if (fx::abs64(hold_q16) >= app_.limit().q16())
+      // The hold every move to the target plans (the curve's, or target / gain).
+      if (!app_.hold_duty(target).ok())
         return error(Cmd::move, Reason::not_holdable,
                      static_cast<std::uint16_t>(PlanError::target_not_holdable));
       // A robust Move still being planned has not moved anything: the new one replaces it from the
@@ -615,6 +622,7 @@ class Node {
       if (!at_rest(st, start, held)) return error(Cmd::move, Reason::busy, kBusyNotAtRest);
       RobustAsk ask;
       ask.model = m.spec();
+      ask.curve = app_.curve();
       ask.limit = app_.limit();
       ask.start = start;
       ask.target = target;

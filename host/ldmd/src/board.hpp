@@ -7,9 +7,11 @@
 #include <algorithm>
 #include <cstdint>
 #include <memory>
+#include <optional>
 
 #include "ldm/app.hpp"
 #include "ldm/can_node.hpp"
+#include "ldm/curve.hpp"
 #include "ldm/hal/linux/linux_bridge.hpp"
 #include "ldm/node/param_file.hpp"
 #include "ldm/node/robust_planner.hpp"
@@ -30,15 +32,22 @@ using DaemonNode = can::Node<DaemonApp, node::ParamFile, node::ThreadedRobustPla
 
 // The board: the bridge, the application and its node. Built once, torn down after the tick
 // thread has been joined; the bridge last (its outputs' destructors release the hardware).
+// With `curve` (the configuration's [model] curve), the board keeps the static curve and the
+// App's AppConfig::curve points at it (else config.curve as given).
 struct Board {
   Board(hal::linux_gpio::LinuxBridge b, const Model& m, const AppConfig& config,
-        const can::NodeParams& params, node::ParamFile& store)
-      : bridge{std::move(b)}, model{m}, app{bridge, dog, lock, model, config} {
+        const can::NodeParams& params, node::ParamFile& store, const std::optional<Curve>& c = std::nullopt)
+      : bridge{std::move(b)}, model{m}, curve{c}, app{bridge, dog, lock, model, with_curve(config, curve)} {
     app.start();
     node = std::make_unique<DaemonNode>(app, params, store);
   }
+  static AppConfig with_curve(AppConfig config, const std::optional<Curve>& table) {
+    if (table) config.curve = &*table;
+    return config;
+  }
   hal::linux_gpio::LinuxBridge bridge;
   const Model model;
+  const std::optional<Curve> curve;  // before the App, which reads it, and after it goes
   runtime::PiMutex lock;
   NullWatchdog dog;
   DaemonApp app;

@@ -5,6 +5,7 @@
 
 #include <cerrno>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <fstream>
 #include <initializer_list>
@@ -12,6 +13,7 @@
 #include <vector>
 
 #include "ldm/can_protocol.hpp"
+#include "ldm/sim/runner.hpp"
 
 namespace ldm::ldmd {
 namespace {
@@ -180,6 +182,44 @@ DutyOutputConfig read_duty(Table& parent, const std::string& key, const std::str
   return d;
 }
 
+// [model] curve = [[DUTY_PCT, MM], ...]: the static curve, checked as the firmware checks it.
+std::optional<Curve> read_curve(Table& t, const std::string& key) {
+  const toml::node* n = t.get(key);
+  if (n == nullptr) return std::nullopt;
+  const char* shape = "must be an array of [DUTY_PCT, MM] pairs, e.g. [[-30, -16.1], [0, 0], [30, 16.1]]";
+  const toml::array* points = n->as_array();
+  if (points == nullptr) t.fail(*n, key, shape);
+  std::vector<sim::CurvePointSpec> specs;
+  for (std::size_t i = 0; i < points->size(); ++i) {
+    const toml::node& p = *points->get(i);
+    const std::string where = "point " + std::to_string(i + 1) + ": ";
+    const toml::array* pair = p.as_array();
+    if (pair == nullptr || pair->size() != 2) t.fail(p, key, where + shape);
+    const toml::node& duty = *pair->get(0);
+    const toml::node& mm = *pair->get(1);
+    if (!duty.is_number()) t.fail(p, key, where + "the duty is not a number (percent)");
+    if (!mm.is_number()) t.fail(p, key, where + "the rest is not a number (mm)");
+    const double duty_pct = duty.value<double>().value_or(0.0);
+    const double rest_mm = mm.value<double>().value_or(0.0);
+    if (!std::isfinite(duty_pct)) t.fail(p, key, where + "the duty is not a finite number (percent)");
+    if (!std::isfinite(rest_mm)) t.fail(p, key, where + "the rest is not a finite number (mm)");
+    specs.push_back(sim::CurvePointSpec{duty_pct / 100.0, rest_mm * 1e-3});
+  }
+  Curve table;
+  std::string bad = sim::curve_for(specs, table);
+  if (!bad.empty()) {
+    // "curve table: point N (...): why": blamed on point N's line; the rest on the key's.
+    const std::string prefix = "curve table: ";
+    if (bad.rfind(prefix, 0) == 0) bad.erase(0, prefix.size());
+    const toml::node* blamed = n;
+    std::size_t point = 0;
+    if (std::sscanf(bad.c_str(), "point %zu", &point) == 1 && point >= 1 && point <= points->size())
+      blamed = points->get(point - 1);
+    t.fail(*blamed, key, bad);
+  }
+  return table;
+}
+
 void read_all(const toml::table& doc, const std::string& file, DaemonConfig& c) {
   Table top{doc, file, ""};
   c.consumer = top.text("consumer").value_or("ldmd");
@@ -217,6 +257,7 @@ void read_all(const toml::table& doc, const std::string& file, DaemonConfig& c) 
     c.model.zeta = t.number("zeta", 0.0, 10.0, "");
     c.model.gain_mm_per_duty = t.number("gain_mm_per_duty", 1e-6, 2000.0, "mm per full duty");
     c.model.duty_limit_pct = t.number("duty_limit_pct", 0.01, 100.0, "%");
+    c.model.curve = read_curve(t, "curve");
     t.no_others();
   }
   if (const toml::table* t = top.table("tick")) {

@@ -12,6 +12,8 @@
 #include <optional>
 #include <string>
 
+#include "ldm/curve.hpp"
+
 namespace ldm::ldmd {
 
 // A GPIO line: a chip (label, name, path or number) and a line (name or offset).
@@ -46,6 +48,10 @@ struct ModelConfig {
   std::string plant_file;  // an ldm-sim plant file: the calibration derived from it
   std::optional<double> omega_rad_s, zeta, gain_mm_per_duty;
   std::optional<double> duty_limit_pct;  // default: the paper's 57.97
+  // `curve = [[DUTY_PCT, MM], ...]`: the firmware's static curve (AppConfig::curve), 2..16
+  // points, duties rounded to Q16 and rests to whole nm, checked as the firmware's make_curve
+  // checks it (ldm::sim::curve_for). None: the model's linear gain.
+  std::optional<Curve> curve;
 };
 
 struct DaemonConfig {

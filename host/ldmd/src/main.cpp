@@ -245,6 +245,18 @@ const char* signal_name(hal::linux_gpio::OutputEvent::Signal s) {
 std::atomic<bool> g_report{false};
 extern "C" void on_report_signal(int) { g_report.store(true, std::memory_order_relaxed); }
 
+// "; static curve of N points (D..D %, X..X mm)", or nothing without one.
+std::string curve_text(const ldmd::DaemonConfig& c) {
+  if (!c.model.curve) return "";
+  const Curve& t = *c.model.curve;
+  const CurvePoint lo = t.point(0), hi = t.point(t.size() - 1);
+  char text[160];
+  std::snprintf(text, sizeof text, "; static curve of %zu points (%.4g..%.4g %% duty, %.4g..%.4g mm)",
+                t.size(), lo.duty.q16() * 100.0 / Duty::kOne, hi.duty.q16() * 100.0 / Duty::kOne,
+                lo.rest.nm() * 1e-6, hi.rest.nm() * 1e-6);
+  return text;
+}
+
 int check(const ldmd::DaemonConfig& c, const Params& params) {
   // Each part is opened and released in turn; the first failure is the one line printed.
   try {
@@ -270,9 +282,9 @@ int check(const ldmd::DaemonConfig& c, const Params& params) {
   const can::NodeParams& p = params.p;
   std::printf(
       "  node %d, tick %d us, calibration from %s: w %.6g rad/s, zeta %.6g, %.6g mm per full duty, "
-      "limit %.2f %%\n",
+      "limit %.2f %%%s\n",
       p.node_id, p.tick_us, params.calibration_from.c_str(), p.omega_urad_s * 1e-6, p.zeta_ppm * 1e-6,
-      p.gain_nm_per_duty * 1e-6, p.duty_limit_pct_x100 / 100.0);
+      p.gain_nm_per_duty * 1e-6, p.duty_limit_pct_x100 / 100.0, curve_text(c).c_str());
   std::printf("  commands: %s%s%s\n", c.can_interface.empty() ? "" : ("CAN " + c.can_interface).c_str(),
               (!c.can_interface.empty() && !c.socket_path.empty()) ? ", " : "",
               c.socket_path.empty() ? "" : ("socket " + c.socket_path).c_str());
@@ -316,7 +328,7 @@ int run(const Options& o) {
       socket = std::make_unique<runtime::FrameServer>(c.socket_path, 8, c.socket_mode);
     const AppConfig config{Duty::from_centi_pct(p.duty_limit_pct_x100),
                            ticks_covering(kPlanDeadlineUs, static_cast<std::uint32_t>(p.tick_us)), Ticks{0}};
-    board = std::make_unique<Board>(std::move(bridge), model.value(), config, p, store);
+    board = std::make_unique<Board>(std::move(bridge), model.value(), config, p, store, c.model.curve);
     // One line per robust plan (from the planner's worker thread).
     board->node->robust_planner().set_log(
         [](const std::string& line) { std::fprintf(stderr, "ldmd: %s\n", line.c_str()); });
@@ -329,10 +341,10 @@ int run(const Options& o) {
     std::printf("ldmd: node %d on %s, tick %d us (%s)\n%s\n", p.node_id, port.name().c_str(), p.tick_us,
                 c.path.c_str(), board->bridge.describe().c_str());
     std::printf(
-        "  calibration from %s: w %.6g rad/s, zeta %.6g, %.6g mm per full duty; limit %.2f %%; heartbeat "
+        "  calibration from %s: w %.6g rad/s, zeta %.6g, %.6g mm per full duty%s; limit %.2f %%; heartbeat "
         "%d ms, watchdog %s; params %s\n",
         params.calibration_from.c_str(), p.omega_urad_s * 1e-6, p.zeta_ppm * 1e-6, p.gain_nm_per_duty * 1e-6,
-        p.duty_limit_pct_x100 / 100.0, p.heartbeat_ms,
+        curve_text(c).c_str(), p.duty_limit_pct_x100 / 100.0, p.heartbeat_ms,
         p.watchdog_ms == 0 ? "off" : (std::to_string(p.watchdog_ms) + " ms").c_str(),
         c.params_file.empty() ? "none (SaveParams fails)" : c.params_file.c_str());
     std::fflush(stdout);

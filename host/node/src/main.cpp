@@ -92,8 +92,9 @@ const char* node_state_name(AppState s) {
 // The simulated board and its CAN node.
 struct Board : node::SimBoard {
   Board(const Model& m, const AppConfig& config, const can::NodeParams& params, node::ParamFile& store,
-        std::unique_ptr<host::Plant> p, const hal::FakeCurrentSenseOptions& sense_options)
-      : SimBoard{m, config, std::move(p), sense_options},
+        std::unique_ptr<host::Plant> p, const hal::FakeCurrentSenseOptions& sense_options,
+        const std::optional<Curve>& table)
+      : SimBoard{m, config, std::move(p), sense_options, table},
         node{std::make_unique<CanNode>(app, params, store, sense.scale())} {}
   std::unique_ptr<CanNode> node;
 };
@@ -115,6 +116,7 @@ struct Setup {
   can::NodeParams params;
   bool calibration_derived = false;  // any of omega/zeta/gain from the plant, not the file
   bool params_found = false;
+  std::optional<Curve> curve;  // --curve
 };
 
 int bad_input(const std::string& message) {
@@ -166,6 +168,11 @@ std::optional<int> prepare(const node::Options& o, node::ParamFile& store, Setup
       return bad_input(std::string("parameter ") + info.name + " = " + std::to_string(v) + " is outside " +
                        std::to_string(info.min) + ".." + std::to_string(info.max));
   }
+  if (!o.curve.empty()) {
+    Curve table;
+    if (std::string bad = sim::curve_for(o.curve, table); !bad.empty()) return bad_input("--curve: " + bad);
+    s.curve = table;
+  }
   return std::nullopt;
 }
 
@@ -183,6 +190,13 @@ void print_start(const node::Options& o, const Setup& s, bool full_model, const 
   std::printf("  calibration %s: w %.6g rad/s, zeta %.6g, %.6g mm per full duty\n",
               s.calibration_derived ? "derived from the plant" : ("from " + o.params_file).c_str(),
               p.omega_urad_s * 1e-6, p.zeta_ppm * 1e-6, p.gain_nm_per_duty * 1e-6);
+  if (s.curve) {
+    const Curve& c = *s.curve;
+    const CurvePoint lo = c.point(0), hi = c.point(c.size() - 1);
+    std::printf("  static curve (--curve): %zu points, %.4g..%.4g %% duty, rests %.4g..%.4g mm\n", c.size(),
+                lo.duty.q16() * 100.0 / Duty::kOne, hi.duty.q16() * 100.0 / Duty::kOne, lo.rest.nm() * 1e-6,
+                hi.rest.nm() * 1e-6);
+  }
   std::printf(
       "  current sense %d bits over %.4g A (%.4g mA a code, 0 A at code %u), noise %.4g mA rms; "
       "recorder %zu samples\n",
@@ -298,7 +312,8 @@ int run(const node::Options& o) {
 
   const AppConfig config{Duty::from_centi_pct(p.duty_limit_pct_x100),
                          ticks_covering(kPlanDeadlineUs, static_cast<std::uint32_t>(p.tick_us)), Ticks{0}};
-  auto board = std::make_unique<Board>(model.value(), config, p, store, std::move(plant), sense_options(o));
+  auto board =
+      std::make_unique<Board>(model.value(), config, p, store, std::move(plant), sense_options(o), s.curve);
   // One line per robust plan (from the planner's worker thread).
   board->node->robust_planner().set_log(
       [](const std::string& line) { std::fprintf(stderr, "ldm-node: %s\n", line.c_str()); });

@@ -46,6 +46,9 @@ format is in docs/can/protocol.md). Bus-off: the node trips (fault bus_off) and 
 gone (deleted, set down): bridge off, exit 1.
 --plant FILE: ldm-sim's plant file (TOML, a [plant] table; see ldm-sim --help); default: the
   plant fitted to the paper, full model (inductance, back-EMF, friction).
+--curve "D1:MM1,...": the firmware's static curve (the paper's Figure 7) as ldm-sim's --curve: 2..16
+  points of duty % and the rest in mm it holds, both strictly increasing; the hold duties, the
+  stop's edges and the robust profile's request come from it (default: the model's linear gain).
 --params FILE: TOML, one integer per parameter named as the protocol's (omega_urad_s, zeta_ppm,
   gain_nm_per_duty, duty_limit_pct_x100, tick_us, watchdog_ms, heartbeat_ms, status_ms, node_id);
   missing keys, or a missing file, take the defaults: the calibration derived from the plant as
@@ -82,7 +85,7 @@ ParseResult parse(int argc, const char* const* argv) {
       "ldm-node"};
   app.set_version_flag("--version", LDM_VERSION);
   app.footer(kFooter);
-  std::string interface, socket, node, plant, params, tick_us, duration_s, state_out;
+  std::string interface, socket, node, plant, params, tick_us, duration_s, state_out, curve;
   std::string adc_bits = "12", adc_span_a = "8.192", noise_ma = "0", seed = "1";
   bool quiet = false;
   app.add_option("--interface", interface, "SocketCAN interface, e.g. vcan0 (this or --socket, or both)")
@@ -97,6 +100,12 @@ ParseResult parse(int argc, const char* const* argv) {
   CLI::Option* plant_opt =
       app.add_option("--plant", plant, "TOML plant file as ldm-sim's (default: the paper's plant)")
           ->type_name("FILE");
+  CLI::Option* curve_opt =
+      app.add_option(
+             "--curve", curve,
+             "the firmware's static curve: 2..16 points of duty % and the rest in mm, both increasing "
+             "(default: the model's linear gain)")
+          ->type_name("\"D1:MM1,...\"");
   CLI::Option* params_opt =
       app.add_option("--params", params, "TOML parameter file: read at start, written by SaveParams")
           ->type_name("FILE");
@@ -162,6 +171,9 @@ ParseResult parse(int argc, const char* const* argv) {
     if (plant_opt->count() > 0) {
       if (plant.empty()) fail("--plant: empty file name");
       o.plant_file = plant;
+    }
+    if (curve_opt->count() > 0) {
+      if (std::string bad = sim::parse_curve(curve, "--curve", o.curve); !bad.empty()) fail(bad);
     }
     if (params_opt->count() > 0) {
       if (params.empty()) fail("--params: empty file name");

@@ -5,6 +5,9 @@
 #include <cstdint>
 #include <optional>
 #include <string>
+#include <vector>
+
+#include "ldm/sim/runner.hpp"
 
 namespace ldm::node {
 
@@ -24,6 +27,9 @@ struct Options {
   std::int32_t adc_span_ma = 8192;
   double current_noise_a = 0.0;
   std::uint64_t current_seed = 1;
+  // --curve: the firmware's static curve (AppConfig::curve), as ldm-sim's --curve; empty: the
+  // model's linear gain.
+  std::vector<sim::CurvePointSpec> curve;
 };
 
 struct ParseResult {

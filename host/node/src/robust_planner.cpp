@@ -22,9 +22,24 @@ robust::RobustRequest robust_request(const can::RobustAsk& ask) {
   r.tick_s = static_cast<double>(ask.model.tick_us) * 1e-6;
   r.start_m = static_cast<double>(ask.start.nm()) * 1e-9;
   r.target_m = static_cast<double>(ask.target.nm()) * 1e-9;
+  if (ask.curve != nullptr) {
+    // The move mapped as plan_on_curve maps it: onto the line of the model's gain through the
+    // curve's duties of the start and of the target's hold (the planner's linear model is
+    // invariant under that scaling), so the profile ends on the curve's hold.
+    r.start_m = r.gain_m_per_duty * static_cast<double>(ask.curve->duty_q30(ask.start.nm())) / (1ll << 30);
+    r.target_m = r.gain_m_per_duty * static_cast<double>(ask.curve->hold_q16(ask.target.nm())) / Duty::kOne;
+  }
   r.max_stages = Profile::kCapacity;
   return r;
 }
+
+namespace {
+// The Q16 hold of the ask's target (the curve's, or target / gain), before the limit's check.
+double hold_q16(const can::RobustAsk& ask) {
+  if (ask.curve != nullptr) return static_cast<double>(ask.curve->hold_q16(ask.target.nm()));
+  return static_cast<double>(ask.target.nm()) / ask.model.gain_nm_per_duty * Duty::kOne;
+}
+}  // namespace
 
 can::RobustAnswer robust_answer(const can::RobustAsk& ask, const robust::RobustPlan& plan) {
   can::RobustAnswer a;
@@ -32,8 +47,7 @@ can::RobustAnswer robust_answer(const can::RobustAsk& ask, const robust::RobustP
     if (!plan.bad_input) {
       a.reason = can::Reason::plan_failed;
       a.detail = can::kRobustPlannerFailed;
-    } else if (std::abs(static_cast<double>(ask.target.nm()) / ask.model.gain_nm_per_duty) * Duty::kOne >=
-               ask.limit.q16()) {
+    } else if (std::abs(hold_q16(ask)) >= ask.limit.q16()) {
       a.reason = can::Reason::not_holdable;
       a.detail = static_cast<std::uint16_t>(PlanError::target_not_holdable);
     } else {

@@ -176,30 +176,6 @@ std::vector<StageSpec> parse_stages(const std::string& text, double tick_us, dou
   return stages;
 }
 
-// --curve "D1:MM1,...": the firmware's static curve, duties in %, rests in mm (curve_for checks
-// the table's rules).
-std::vector<CurvePointSpec> parse_curve(const std::string& text) {
-  const std::string flag = "--curve";
-  if (trim(text).empty()) fail(flag + ": empty (expected \"D1:MM1,D2:MM2,...\": duty in %, rest in mm)");
-  std::vector<CurvePointSpec> points;
-  const auto parts = split_list(text);
-  for (std::size_t i = 0; i < parts.size(); ++i) {
-    const std::string where = flag + ": point " + std::to_string(i + 1);
-    const std::string_view item = trim(parts[i]);
-    const std::size_t colon = item.find(':');
-    if (item.empty() || colon == std::string_view::npos)
-      fail(where + " '" + std::string(item) + "' is not DUTY_PCT:MM");
-    const auto duty_pct = parse_number(item.substr(0, colon));
-    const auto mm = parse_number(item.substr(colon + 1));
-    if (!duty_pct || !std::isfinite(*duty_pct)) fail(where + ": the duty is not a number (percent)");
-    if (!mm || !std::isfinite(*mm)) fail(where + ": the rest is not a number (mm)");
-    points.push_back(CurvePointSpec{*duty_pct / 100.0, *mm * 1e-3});
-  }
-  Curve table;
-  if (std::string bad = curve_for(points, table); !bad.empty()) fail(flag + ": " + bad);
-  return points;
-}
-
 std::vector<MoveCommand> parse_moves(const std::string& text, double tick_us, const Limits& lim) {
   const std::string flag = "--moves";
   if (trim(text).empty()) fail(flag + ": empty (expected \"T_MS:TARGET_MM,...\")");
@@ -342,7 +318,9 @@ SimOptions build(const Flags& f) {
   // the planner), so all kinds refuse it here alike.
   if (rounds_to_zero(duty_max_pct)) fail("--duty-max: " + rounds_to_zero_message(duty_max_pct));
   c.duty_max = duty_max_pct / 100.0;
-  if (was_given(f, "--curve")) c.curve = parse_curve(f.curve);
+  if (was_given(f, "--curve")) {
+    if (std::string bad = parse_curve(f.curve, "--curve", c.curve); !bad.empty()) fail(bad);
+  }
 
   if (f.pwm_model == "averaged") {
     c.pwm_model = host::PwmModel::averaged;

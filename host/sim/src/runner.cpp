@@ -9,11 +9,13 @@
 #include <optional>
 #include <sstream>
 #include <stdexcept>
+#include <string_view>
 #include <utility>
 #include <vector>
 
 #include "ldm/app.hpp"
 #include "ldm/hal/lock.hpp"
+#include "ldm/host/text.hpp"
 #include "ldm/planner.hpp"
 #include "ldm/robust/staged.hpp"
 
@@ -256,6 +258,34 @@ std::string curve_for(const std::vector<CurvePointSpec>& points, Curve& out) {
       return "curve table: " + std::string{to_string(made.error())};
     if (made.error() != CurveError::reach_out_of_range) return where(n - 1) + to_string(made.error());
   }
+  return {};
+}
+
+std::string parse_curve(const std::string& text, const std::string& name, std::vector<CurvePointSpec>& out) {
+  using host::text::parse_number;
+  using host::text::trim;
+  if (trim(text).empty()) return name + ": empty (expected \"D1:MM1,D2:MM2,...\": duty in %, rest in mm)";
+  std::vector<CurvePointSpec> points;
+  std::size_t begin = 0, index = 0;
+  for (;;) {
+    const std::size_t comma = text.find(',', begin);
+    const std::string_view item = trim(
+        std::string_view{text}.substr(begin, comma == std::string::npos ? std::string::npos : comma - begin));
+    const std::string where = name + ": point " + std::to_string(++index);
+    const std::size_t colon = item.find(':');
+    if (item.empty() || colon == std::string_view::npos)
+      return where + " '" + std::string(item) + "' is not DUTY_PCT:MM";
+    const auto duty_pct = parse_number(item.substr(0, colon));
+    const auto mm = parse_number(item.substr(colon + 1));
+    if (!duty_pct) return where + ": the duty is not a number (percent)";
+    if (!mm) return where + ": the rest is not a number (mm)";
+    points.push_back(CurvePointSpec{*duty_pct / 100.0, *mm * 1e-3});
+    if (comma == std::string::npos) break;
+    begin = comma + 1;
+  }
+  Curve table;
+  if (std::string bad = curve_for(points, table); !bad.empty()) return name + ": " + bad;
+  out = std::move(points);
   return {};
 }
 

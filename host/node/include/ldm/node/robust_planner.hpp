@@ -26,11 +26,13 @@
 namespace ldm::node {
 
 // The request of an ask (SI units: the model, the limit, the rest it starts from, the target, the
-// set; max_stages the firmware's Profile::kCapacity).
+// set; max_stages the firmware's Profile::kCapacity). With the ask's curve, the start and the
+// target mapped onto the model's line as plan_on_curve maps them (gain x the curve's duty).
 robust::RobustRequest robust_request(const can::RobustAsk& ask);
 // A plan's answer: the stages as a Profile (duties rounded to Q16, within the limit; the last
 // holds), or the refusal: infeasible for bad input (no staged profile settles the set),
-// not_holdable for a target beyond the limit, plan_failed 256 for a solver failure.
+// not_holdable for a target beyond the limit (its hold by the ask's curve, if any), plan_failed
+// 256 for a solver failure.
 can::RobustAnswer robust_answer(const can::RobustAsk& ask, const robust::RobustPlan& plan);
 
 class ThreadedRobustPlanner {

@@ -6,9 +6,11 @@
 
 #include <exception>
 #include <memory>
+#include <optional>
 #include <string>
 
 #include "ldm/app.hpp"
+#include "ldm/curve.hpp"
 #include "ldm/hal/fake_bridge.hpp"
 #include "ldm/hal/fake_current_sense.hpp"
 #include "ldm/host/plant.hpp"
@@ -24,16 +26,27 @@ using SimApp = App<hal::FakeBridge, NullWatchdog, runtime::PiMutex>;
 
 // Held on the heap (the App is a few kilobytes), built once, torn down after the tick thread has
 // been joined. The plant is reset to its start before (the current sense converts its current
-// once before the first tick).
+// once before the first tick). With `curve`, the board keeps the static curve and the App's
+// AppConfig::curve points at it (else config.curve as given).
 struct SimBoard {
   SimBoard(const Model& m, const AppConfig& config, std::unique_ptr<host::Plant> p,
-           const hal::FakeCurrentSenseOptions& sense_options = {})
-      : model{m}, app{bridge, dog, lock, model, config}, plant{std::move(p)}, sense{sense_options} {
+           const hal::FakeCurrentSenseOptions& sense_options = {},
+           const std::optional<Curve>& c = std::nullopt)
+      : model{m},
+        curve{c},
+        app{bridge, dog, lock, model, with_curve(config, curve)},
+        plant{std::move(p)},
+        sense{sense_options} {
     app.start();
     (void)sense.start();
     sense.feed(plant->state().current_a);
   }
+  static AppConfig with_curve(AppConfig config, const std::optional<Curve>& table) {
+    if (table) config.curve = &*table;
+    return config;
+  }
   const Model model;
+  const std::optional<Curve> curve;  // before the App, which reads it, and after it goes
   hal::FakeClock clock;
   hal::FakeBridge bridge{clock, 65535};
   runtime::PiMutex lock;

@@ -112,6 +112,11 @@ const host::PlantParams& calibration_of(const RunConfig& config);
 // 5.1 mm): ...").
 std::string curve_for(const std::vector<CurvePointSpec>& points, Curve& out);
 
+// A static curve as text, "D1:MM1,D2:MM2,...": duties in %, rests in mm, checked by curve_for
+// (ldm-sim's and ldm-node's --curve). Empty string with the points in `out`, or one line that
+// starts with `name` (the flag): "--curve: point 2: the rest is not a number (mm)".
+std::string parse_curve(const std::string& text, const std::string& name, std::vector<CurvePointSpec>& out);
+
 // The static curve of the run's plant (config.plant, the drive itself, without true_scale;
 // config's PWM model) as a user measures it, host::measure_static_curve: `points` duties evenly spaced over
 // [duty_lo, duty_hi], each held from rest at 0 until the coil stops moving. Throws as that does.

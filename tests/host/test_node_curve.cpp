@@ -1,0 +1,238 @@
+// ldm-node --curve end to end, without a kernel: `ldmctl --socket PATH move T --wait` against
+// `ldm-node --socket PATH --plant bent.toml` on the bent plant of tests/sim/test_curve_moves.cpp
+// (a hardening spring, k3 = 4000 N/m^3, and a force constant falling 12 % toward the stops;
+// friction 0, so that only the calibration decides where the coil rests). The table is the
+// plant's own, measured as a user would (sim::measure_curve: 16 duties, each held until at
+// rest). With it the optimal move and the robust profile (the node's host planner, mapped onto
+// the model's line through the curve's duties) land within 0.5 % of the move; without it the
+// linear gain lands them measurably off. The plant's position is the node's --state-out at exit
+// (SIGTERM), after the move is done and has had time to settle.
+#include <fcntl.h>
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cerrno>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <sstream>
+#include <stdexcept>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "ldm/host/plant.hpp"
+#include "ldm/sim/runner.hpp"
+
+namespace {
+
+namespace fs = std::filesystem;
+using Clock = std::chrono::steady_clock;
+
+std::string read_text(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  std::ostringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+class Scratch {
+ public:
+  Scratch() {
+    std::string pattern = (fs::temp_directory_path() / "ldm-node-curve-XXXXXX").string();
+    if (mkdtemp(pattern.data()) == nullptr) throw std::runtime_error("mkdtemp failed");
+    path_ = pattern;
+  }
+  ~Scratch() {
+    std::error_code ec;
+    fs::remove_all(path_, ec);
+  }
+  fs::path operator/(const std::string& name) const { return path_ / name; }
+
+ private:
+  fs::path path_;
+};
+
+// Starts `exe args...` with stdout and stderr into files; returns its pid.
+pid_t spawn(const std::string& exe, const std::vector<std::string>& args, const fs::path& out,
+            const fs::path& err) {
+  std::vector<std::string> text{exe};
+  text.insert(text.end(), args.begin(), args.end());
+  std::vector<char*> argv;
+  for (std::string& a : text) argv.push_back(a.data());
+  argv.push_back(nullptr);
+  const std::string out_path = out.string(), err_path = err.string();
+  const pid_t pid = fork();
+  if (pid < 0) throw std::runtime_error("fork failed");
+  if (pid == 0) {
+    const int o = open(out_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    const int e = open(err_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    if (o < 0 || e < 0 || dup2(o, STDOUT_FILENO) < 0 || dup2(e, STDERR_FILENO) < 0) _exit(126);
+    execv(argv[0], argv.data());
+    _exit(127);
+  }
+  return pid;
+}
+int wait_for(pid_t pid) {
+  int status = 0;
+  while (waitpid(pid, &status, 0) < 0)
+    if (errno != EINTR) return -1;
+  return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + (WIFSIGNALED(status) ? WTERMSIG(status) : 0);
+}
+
+constexpr const char* kBentPlantFile =
+    "[plant]\nfriction_n = 0\ncubic_stiffness_n_per_m3 = 4000\nforce_constant_falloff = 0.12\n"
+    "force_constant_falloff_m = 0.02\n";
+
+ldm::host::PlantParams bent_plant() {
+  ldm::host::PlantParams p = ldm::host::default_plant();
+  p.friction_n = 0.0;
+  p.cubic_stiffness_n_per_m3 = 4000.0;
+  p.force_constant_falloff = 0.12;
+  p.force_constant_falloff_m = 0.02;
+  return p;
+}
+
+// The plant's static curve as a user measures it, as --curve text (duty %, rest mm).
+std::string measured_curve() {
+  ldm::sim::RunConfig config;
+  config.plant = bent_plant();
+  std::string text;
+  for (const ldm::sim::CurvePointSpec& p : ldm::sim::measure_curve(config, 16)) {
+    char point[64];
+    std::snprintf(point, sizeof point, "%s%.6f:%.6f", text.empty() ? "" : ",", p.duty * 100.0,
+                  p.rest_m * 1e3);
+    text += point;
+  }
+  return text;
+}
+
+struct Landing {
+  bool ok = false;
+  std::string why;    // when not ok
+  double x_mm = 0.0;  // the plant's position at exit
+};
+
+// ldm-node on the bent plant (`node_args` added), one `ldmctl move` per target in turn (each with
+// --wait, then `settle_s` to come to rest), then SIGTERM: where the plant is.
+Landing land(const Scratch& dir, const std::string& name, const std::vector<std::string>& node_args,
+             const std::vector<std::vector<std::string>>& moves, double settle_s) {
+  Landing r;
+  const fs::path plant = dir / "bent.toml";
+  if (!fs::exists(plant)) std::ofstream(plant) << kBentPlantFile;
+  const std::string sock = (dir / (name + ".sock")).string();
+  const fs::path state = dir / (name + ".json");
+  std::vector<std::string> args{"--socket",    sock,           "--node",       "1",
+                                "--plant",     plant.string(), "--duration-s", "300",
+                                "--state-out", state.string(), "--quiet"};
+  args.insert(args.end(), node_args.begin(), node_args.end());
+  const pid_t node = spawn(LDM_NODE_EXE, args, dir / (name + ".out"), dir / (name + ".err"));
+  const auto until = Clock::now() + std::chrono::seconds(20);
+  while (!fs::exists(sock) && Clock::now() < until)
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  if (!fs::exists(sock)) {
+    kill(node, SIGTERM);
+    wait_for(node);
+    r.why = name + ": no socket: " + read_text(dir / (name + ".err"));
+    return r;
+  }
+  for (std::vector<std::string> move : moves) {
+    std::vector<std::string> ctl{"--socket", sock, "--timeout-s", "60", "move"};
+    ctl.insert(ctl.end(), move.begin(), move.end());
+    ctl.push_back("--wait");
+    const int status = wait_for(spawn(LDMCTL_EXE, ctl, dir / "ctl.out", dir / "ctl.err"));
+    if (status != 0) {
+      r.why = name + ": ldmctl move " + move[0] + " exited " + std::to_string(status) + ": " +
+              read_text(dir / "ctl.err");
+      break;
+    }
+    std::this_thread::sleep_for(std::chrono::duration<double>(settle_s));
+  }
+  kill(node, SIGTERM);
+  const int status = wait_for(node);
+  if (!r.why.empty()) return r;
+  if (status != 0) {
+    r.why = name + ": ldm-node exited " + std::to_string(status) + ": " + read_text(dir / (name + ".err"));
+    return r;
+  }
+  const nlohmann::json j = nlohmann::json::parse(read_text(state));
+  r.x_mm = j["plant"]["x_m"].get<double>() * 1e3;
+  r.ok = true;
+  return r;
+}
+
+// The landing's error in % of the move from `from_mm` to `to_mm`.
+double error_pct(const Landing& l, double from_mm, double to_mm) {
+  return std::fabs(l.x_mm - to_mm) / std::fabs(to_mm - from_mm) * 100.0;
+}
+
+TEST(LdmNodeCurve, TheTableLandsTheMovesWhereTheLinearGainMisses) {
+  Scratch dir;
+  const std::string curve = measured_curve();
+  // 0 -> 10 mm (the optimal move), then from that rest to -8 mm (from a held start).
+  const Landing table10 = land(dir, "table10", {"--curve", curve}, {{"10"}}, 0.5);
+  ASSERT_TRUE(table10.ok) << table10.why;
+  const Landing linear10 = land(dir, "linear10", {}, {{"10"}}, 0.5);
+  ASSERT_TRUE(linear10.ok) << linear10.why;
+  const Landing table_8 = land(dir, "table_8", {"--curve", curve}, {{"10"}, {"-8"}}, 0.5);
+  ASSERT_TRUE(table_8.ok) << table_8.why;
+  const Landing linear_8 = land(dir, "linear_8", {}, {{"10"}, {"-8"}}, 0.5);
+  ASSERT_TRUE(linear_8.ok) << linear_8.why;
+  const double table_worst = std::max(error_pct(table10, 0, 10), error_pct(table_8, 10, -8));
+  const double linear_best = std::min(error_pct(linear10, 0, 10), error_pct(linear_8, 10, -8));
+  std::printf("figure node_curve_table_error_10mm %.4g %% (limit 0.5)\n", error_pct(table10, 0, 10));
+  std::printf("figure node_curve_table_error_10_to_-8mm %.4g %% (limit 0.5)\n", error_pct(table_8, 10, -8));
+  std::printf("figure node_curve_linear_error_10mm %.4g %% (limit >= 1)\n", error_pct(linear10, 0, 10));
+  std::printf("figure node_curve_linear_error_10_to_-8mm %.4g %% (limit >= 1)\n",
+              error_pct(linear_8, 10, -8));
+  EXPECT_LE(table_worst, 0.5);
+  EXPECT_GE(linear_best, 1.0);  // the table is what lands them
+}
+
+// The robust profile (Move profile 5, planned by the node's host planner): its request mapped
+// through the curve, so that it ends on the curve's hold.
+TEST(LdmNodeCurve, TheRobustProfileEndsOnTheTablesHold) {
+  Scratch dir;
+  const std::string curve = measured_curve();
+  const Landing table = land(dir, "table", {"--curve", curve}, {{"10", "--profile", "robust"}}, 0.8);
+  ASSERT_TRUE(table.ok) << table.why;
+  const Landing linear = land(dir, "linear", {}, {{"10", "--profile", "robust"}}, 0.8);
+  ASSERT_TRUE(linear.ok) << linear.why;
+  std::printf("figure node_curve_robust_table_error %.4g %% (limit 0.5)\n", error_pct(table, 0, 10));
+  std::printf("figure node_curve_robust_linear_error %.4g %% (limit >= 1)\n", error_pct(linear, 0, 10));
+  EXPECT_LE(error_pct(table, 0, 10), 0.5);
+  EXPECT_GE(error_pct(linear, 0, 10), 1.0);
+}
+
+// --curve is ldm-sim's: the same rules, one line naming the flag.
+TEST(LdmNodeCurve, BadTablesExitTwoWithOneLine) {
+  const struct {
+    std::string curve;
+    const char* needle;
+  } cases[] = {{"10:5", "--curve: curve table: 1 points: a curve needs at least 2 points"},
+               {"10:5,5:6", "--curve: curve table: point 2 (5 %, 6 mm): duties must increase"},
+               {"10:x,20:3", "--curve: point 1: the rest is not a number (mm)"},
+               {"10,20:3", "--curve: point 1 '10' is not DUTY_PCT:MM"},
+               {"", "--curve: empty"}};
+  Scratch dir;
+  for (const auto& c : cases) {
+    const int status = wait_for(
+        spawn(LDM_NODE_EXE, {"--socket", (dir / "x.sock").string(), "--node", "1", "--curve", c.curve},
+              dir / "out", dir / "err"));
+    const std::string err = read_text(dir / "err");
+    EXPECT_EQ(status, 2) << c.curve << ": " << err;
+    EXPECT_NE(err.find(c.needle), std::string::npos) << err;
+    EXPECT_EQ(std::count(err.begin(), err.end(), '\n'), 1) << err;
+  }
+  const int help = wait_for(spawn(LDM_NODE_EXE, {"--help"}, dir / "out", dir / "err"));
+  EXPECT_EQ(help, 0);
+  EXPECT_NE(read_text(dir / "out").find("--curve"), std::string::npos);
+}
+
+}  // namespace
