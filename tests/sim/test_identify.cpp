@@ -12,8 +12,11 @@
 // - full default plant (inductance, back-EMF, friction): the truth is the firmware's calibration
 //   (model_spec_for, zeta with the back-EMF damping); with the coil's lag fitted omega is within
 //   0.5 % and zeta within 0.02, tau near L / R; friction still biases the gain by about -0.5 %
-//   (the limit there is named as measured) and the intervals do not cover the truth (figures
-//   printed, not claimed);
+//   on a 5 mm move (the limit there is named as measured) and the noise's intervals do not cover
+//   the truth (figures printed, not claimed); recorded across the stroke the gain is within
+//   0.5 %, and with the friction's dead band given (--dead-band-mm) the intervals, widened by its
+//   worst first-order shift, cover the truth;
+// - that share bounds the shift of rest offsets of +-B, one per stretch of constant duty;
 // - the plant file of --out runs `ldm-sim --plant` with the identified calibration;
 // - bad input exits 2 with one line naming the problem and writes nothing; a fit outside the
 //   firmware's range exits 1.
@@ -295,6 +298,72 @@ TEST(IdentifyLibrary, IntervalsCoverAbout95PercentOverNoiseDraws) {
   }
 }
 
+// The dead band's share (Options::dead_band_m) is the worst first-order shift offsets of +-B,
+// one per stretch of constant duty, give the estimates: moving the samples of one stretch by B
+// moves a noise-free fit by at most it; the worst signs at once reach it (to first order); the
+// intervals widen by it; without a band it is 0.
+TEST(IdentifyLibrary, DeadBandShareBoundsTheShiftOfRestOffsets) {
+  const host::PlantParams p = ideal_default();
+  const identify::Recording clean = recording_of(run_move(p, 0.0, 0.005, 0.25));
+  const double band = 20e-6;  // 0.4 % of the 5 mm move
+  // The second-order model throughout: a shifted noise-free recording no longer fits exactly, and
+  // the F-test would keep a coil lag for it, another model than the bound's.
+  identify::Options plain_options;
+  plain_options.fit_coil_lag = false;
+  identify::Options with_band = plain_options;
+  with_band.dead_band_m = band;
+  const identify::Result base = identify::identify(clean, with_band);
+  ASSERT_TRUE(base.ok()) << base.error;
+  const identify::Result plain = identify::identify(clean, plain_options);
+  ASSERT_TRUE(plain.ok()) << plain.error;
+  const identify::Estimate* b[3] = {&base.fit.omega_rad_s, &base.fit.zeta, &base.fit.gain_m_per_duty};
+  const identify::Estimate* q[3] = {&plain.fit.omega_rad_s, &plain.fit.zeta, &plain.fit.gain_m_per_duty};
+  const char* names[3] = {"omega", "zeta", "gain"};
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_EQ(q[i]->systematic, 0.0) << names[i];
+    EXPECT_GT(b[i]->systematic, 0.0) << names[i];
+    EXPECT_NEAR(b[i]->high - b[i]->low, q[i]->high - q[i]->low + 2.0 * b[i]->systematic,
+                1e-9 * std::fabs(b[i]->value))
+        << names[i];
+  }
+  // The stretches: sample k ends duty[k - 1] (sample 0: the duty before).
+  std::vector<std::size_t> starts{0};
+  for (std::size_t k = 1; k < clean.x_m.size(); ++k) {
+    const double ends = clean.duty[k - 1], before = k == 1 ? clean.duty_before : clean.duty[k - 2];
+    if (ends != before) starts.push_back(k);
+  }
+  starts.push_back(clean.x_m.size());
+  ASSERT_GE(starts.size(), 4u);  // the start's rest, the move's stages, the final hold
+  double worst_ratio[3] = {0, 0, 0};
+  double sum_shift[3] = {0, 0, 0};
+  for (std::size_t s = 0; s + 1 < starts.size(); ++s) {
+    identify::Recording shifted = clean;
+    for (std::size_t k = starts[s]; k < starts[s + 1]; ++k) shifted.x_m[k] += band;
+    const identify::Result r = identify::identify(shifted, plain_options);
+    ASSERT_TRUE(r.ok()) << r.error;
+    const identify::Estimate* e[3] = {&r.fit.omega_rad_s, &r.fit.zeta, &r.fit.gain_m_per_duty};
+    for (int i = 0; i < 3; ++i) {
+      const double shift = std::fabs(e[i]->value - q[i]->value);
+      worst_ratio[i] = std::max(worst_ratio[i], shift / b[i]->systematic);
+      sum_shift[i] += shift;
+    }
+  }
+  for (int i = 0; i < 3; ++i) {
+    // One stretch alone stays inside; all of them with their worst signs add up to the bound
+    // (first order: to within the fit's curvature over such small shifts).
+    figure(std::string("dead_band_one_stretch_") + names[i] + "_shift_of_bound", worst_ratio[i], "", 1.0);
+    figure(std::string("dead_band_all_stretches_") + names[i] + "_shift_of_bound",
+           sum_shift[i] / b[i]->systematic, "", 1.02);
+    EXPECT_LE(worst_ratio[i], 1.0) << names[i];
+    EXPECT_NEAR(sum_shift[i] / b[i]->systematic, 1.0, 0.02) << names[i];
+  }
+  // The gain's share: rests off by up to B on a move of 5 mm move the gain by about 2 B / 5 mm.
+  const double gain_share = b[2]->systematic / b[2]->value;
+  figure("dead_band_gain_share_of_gain", 100.0 * gain_share, "%", 100.0 * 4.0 * band / 0.005);
+  EXPECT_GT(gain_share, 0.5 * band / 0.005);
+  EXPECT_LT(gain_share, 4.0 * band / 0.005);
+}
+
 // At rest away from 0 (held by its duty), and a sensor whose zero is elsewhere: the offset is
 // the sensor's, the gain the drive's.
 TEST(IdentifyLibrary, StartAwayFromZeroAndSensorOffset) {
@@ -559,13 +628,19 @@ TEST(IdentifyCli, FullDefaultPlantAcrossTheStroke) {
   ASSERT_EQ(rec.status, 0) << rec.err;
   const std::string clean = read_text(dir / "clean.csv");
   const double range = recorded_range(clean);
-  const Truth t = truth_of(host::default_plant());
+  const host::PlantParams plant = host::default_plant();
+  const Truth t = truth_of(plant);
+  // Stiction stops the coil anywhere within friction / stiffness of its rest: the dead band the
+  // user measures as half the reversal of a bidirectional approach, here the plant's own.
+  const double band_mm = 1e3 * plant.friction_n / plant.stiffness_n_per_m;
   double worst_w = 0.0, worst_z = 0.0, worst_g = 0.0;
   int covered_w = 0, covered_z = 0, covered_g = 0;
+  int noise_only_w = 0, noise_only_z = 0, noise_only_g = 0;
+  double worst_share_g = 0.0;
   const int draws = 10;
   for (int k = 0; k < draws; ++k) {
     write_text(dir / "noisy.csv", with_noise(clean, 0.01 * range, 100 + static_cast<std::uint64_t>(k)));
-    const nlohmann::json j = identify_json(dir / "noisy.csv");
+    const nlohmann::json j = identify_json(dir / "noisy.csv", {"--dead-band-mm", std::to_string(band_mm)});
     const Errors e = report("full_stroke", j, t, false);
     worst_w = std::max(worst_w, std::fabs(e.omega_pct));
     worst_z = std::max(worst_z, std::fabs(e.zeta_abs));
@@ -573,16 +648,38 @@ TEST(IdentifyCli, FullDefaultPlantAcrossTheStroke) {
     covered_w += e.omega_covered;
     covered_z += e.zeta_covered;
     covered_g += e.gain_covered;
+    // The intervals without the band's share: the noise's alone.
+    const double tq = j["t_quantile"].get<double>();
+    const auto noise_covers = [&](const char* key, double truth) {
+      return std::fabs(j[key].get<double>() - truth) <= tq * j[std::string(key) + "_stderr"].get<double>();
+    };
+    noise_only_w += noise_covers("omega_rad_s", t.omega_rad_s);
+    noise_only_z += noise_covers("zeta", t.zeta);
+    noise_only_g += noise_covers("gain_m_per_duty", t.gain_m_per_duty);
+    worst_share_g = std::max(worst_share_g, 100.0 * j["gain_m_per_duty_systematic"].get<double>() /
+                                                j["gain_m_per_duty"].get<double>());
+    EXPECT_NEAR(j["dead_band_m"].get<double>(), band_mm * 1e-3, 1e-9);
   }
   figure("full_stroke_worst_omega_err", worst_w, "%", 0.5);
   figure("full_stroke_worst_zeta_err", worst_z, "", 0.02);
   figure("full_stroke_worst_gain_err", worst_g, "%", 0.5);
-  figure("full_stroke_omega_covered", covered_w, "of 10");
-  figure("full_stroke_zeta_covered", covered_z, "of 10");
-  figure("full_stroke_gain_covered", covered_g, "of 10");
+  // With the dead band's share the intervals cover the truth; the noise's alone miss the gain's
+  // friction bias about half the time (printed, not claimed).
+  figure("full_stroke_omega_covered_draws", covered_w, "of 10", 9);
+  figure("full_stroke_zeta_covered_draws", covered_z, "of 10", 9);
+  figure("full_stroke_gain_covered_draws", covered_g, "of 10", 9);
+  figure("full_stroke_omega_covered_by_the_noise_alone", noise_only_w, "of 10");
+  figure("full_stroke_zeta_covered_by_the_noise_alone", noise_only_z, "of 10");
+  figure("full_stroke_gain_covered_by_the_noise_alone", noise_only_g, "of 10");
+  figure("full_stroke_gain_dead_band_share", worst_share_g, "%", 1.0);
   EXPECT_LE(worst_w, 0.5);
   EXPECT_LE(worst_z, 0.02);
   EXPECT_LE(worst_g, 0.5);
+  EXPECT_GE(covered_w, 9);
+  EXPECT_GE(covered_z, 9);
+  EXPECT_GE(covered_g, 9);
+  // The share is what it must be, not a blanket: under 1 % of the gain for a 30 mm recording.
+  EXPECT_LE(worst_share_g, 1.0);
 }
 
 TEST(IdentifyCli, TextOutput) {
@@ -819,6 +916,46 @@ TEST(IdentifyCli, FileProblemsAndOptions) {
   r = run_sim({"identify", (dir / "rec.csv").string(), "--out", (dir / "no-such-dir" / "p.toml").string()});
   EXPECT_EQ(r.status, 1);
   EXPECT_NE(r.err.find("--out: cannot write"), std::string::npos) << r.err;
+  for (const char* bad : {"-0.1", "nan", "x", "2000"}) {
+    r = run_sim({"identify", (dir / "rec.csv").string(), "--dead-band-mm", bad});
+    EXPECT_EQ(r.status, 2) << bad;
+    EXPECT_EQ(line_count(r.err), 1) << r.err;
+    EXPECT_NE(r.err.find("--dead-band-mm"), std::string::npos) << r.err;
+  }
+  r = run_sim({"identify", (dir / "rec.csv").string(), "--signal", "current", "--supply", "12",
+               "--dead-band-mm", "0.1"});
+  EXPECT_EQ(r.status, 2);
+  EXPECT_NE(r.err.find("--dead-band-mm applies to --signal position only"), std::string::npos) << r.err;
+}
+
+// --dead-band-mm goes into --out's [identified] table, and --profile robust's set takes it in.
+TEST(IdentifyCli, DeadBandInThePlantFileAndTheRobustSet) {
+  TempDir dir;
+  write_text(dir / "rec.csv", good_csv());
+  const nlohmann::json plain = identify_json(dir / "rec.csv", {"--out", (dir / "plain.toml").string()});
+  const nlohmann::json banded =
+      identify_json(dir / "rec.csv", {"--dead-band-mm", "0.05", "--out", (dir / "banded.toml").string()});
+  EXPECT_EQ(plain["gain_m_per_duty_systematic"].get<double>(), 0.0);
+  EXPECT_GT(banded["gain_m_per_duty_systematic"].get<double>(), 0.0);
+  EXPECT_EQ(plain["omega_rad_s"].get<double>(), banded["omega_rad_s"].get<double>());  // the fit is the same
+  const std::string toml = read_text(dir / "banded.toml");
+  for (const char* text : {"dead_band_m = 5", "gain_m_per_duty_systematic = ", "omega_rad_s_systematic = "})
+    EXPECT_NE(toml.find(text), std::string::npos) << "lacks '" << text << "':\n" << toml;
+  // The robust set: the plant file's intervals with the band's share, relative, in %.
+  const CliResult r = run_sim(
+      {"--plant", (dir / "banded.toml").string(), "--profile", "robust", "--target-mm", "5", "--json"});
+  ASSERT_EQ(r.status, 0) << r.err;
+  const auto j = nlohmann::json::parse(r.out, nullptr, false);
+  ASSERT_FALSE(j.is_discarded()) << r.out;
+  const double pct = j["robust"]["omega_pct"].get<double>();
+  const double w = banded["omega_rad_s"].get<double>();
+  const double noise_pct =
+      100.0 * banded["t_quantile"].get<double>() * banded["omega_rad_s_stderr"].get<double>() / w;
+  const double expected = noise_pct + 100.0 * banded["omega_rad_s_systematic"].get<double>() / w;
+  figure("robust_set_omega_pct_noise_alone", noise_pct, "%");
+  figure("robust_set_omega_pct_with_band", pct, "%", expected);
+  EXPECT_NEAR(pct, expected, 1e-9 * expected);
+  EXPECT_GT(pct, 2.0 * noise_pct);
 }
 
 // A fit outside the firmware's range (omega 5..500 rad/s): exit 1 with the reason.

@@ -236,16 +236,16 @@ struct Data {
 
 // The residual sum of squares at theta = (omega, zeta, gain, offset, tau), and with `jacobian`
 // the normal equations J^T J and J^T r of the model's prediction (r = x - prediction), for all
-// five parameters (the fit holds some fixed). Residuals into `residuals` when given. NaN when the
-// response is not finite.
+// five parameters (the fit holds some fixed). Residuals into `residuals`, and with `jacobian` the
+// Jacobian's rows (one per sample) into `rows`, when given. NaN when the response is not finite.
 struct Evaluation {
   double rss = 0.0;
   MatP jtj{};
   Vec jtr{};
 };
 
-Evaluation evaluate(const Data& d, const Vec& theta, bool jacobian,
-                    std::vector<double>* residuals = nullptr) {
+Evaluation evaluate(const Data& d, const Vec& theta, bool jacobian, std::vector<double>* residuals = nullptr,
+                    std::vector<Vec>* rows = nullptr) {
   Evaluation ev;
   const double g = theta[gain], off = theta[offset];
   const Discrete sd = discretise3(theta[omega], theta[zeta], g, theta[coil_tau], d.h, jacobian);
@@ -257,6 +257,7 @@ Evaluation evaluate(const Data& d, const Vec& theta, bool jacobian,
   std::array<std::array<double, 3>, 4> sens{};
   sens[2][0] = d.u_before;
   if (residuals) residuals->resize(d.n);
+  if (rows) rows->resize(d.n);
   const auto step = [](const Step3& m, const std::array<double, 3>& y, double u) {
     std::array<double, 3> out{};
     for (std::size_t i = 0; i < 3; ++i)
@@ -271,6 +272,7 @@ Evaluation evaluate(const Data& d, const Vec& theta, bool jacobian,
       Vec j{};
       for (std::size_t p = 0; p < 4; ++p) j[kModelParameter[p]] = sens[p][0];
       j[offset] = 1.0;
+      if (rows) (*rows)[k] = j;
       for (std::size_t a = 0; a < kParameters; ++a) {
         ev.jtr[a] += j[a] * r;
         for (std::size_t b = a; b < kParameters; ++b) ev.jtj[a][b] += j[a] * j[b];
@@ -633,19 +635,42 @@ Result identify(const Recording& recording, const Options& options) {
   fit.start = best_start;
   Estimate* estimates[kParameters] = {&fit.omega_rad_s, &fit.zeta, &fit.gain_m_per_duty, &fit.offset_m,
                                       &fit.coil_tau_s};
+  std::vector<double> residuals;
+  std::vector<Vec> rows;
+  evaluate(d, best->theta, true, &residuals, &rows);
+  // The dead band's share (Options::dead_band_m): the estimate moves by (J^T J)^-1 J^T dx for a
+  // small displacement dx of the samples; stiction leaves the coil anywhere within +-B of where
+  // the model rests it, so each stretch of constant duty may carry its own offset b_j, |b_j| <= B.
+  // The worst case over them is B sum_j |sum_{k in stretch j} c_k| for the row c of
+  // (J^T J)^-1 J^T. Sample k's stretch is that of the duty it ends (sample 0: the duty before).
+  std::array<double, kParameters> systematic{};
+  if (options.dead_band_m > 0.0) {
+    Vec run_sum{};
+    const auto close_stretch = [&] {
+      for (std::size_t i = 0; i < kParameters; ++i) systematic[i] += std::fabs(run_sum[i]);
+      run_sum = Vec{};
+    };
+    for (std::size_t k = 0; k < n; ++k) {
+      if (k >= 2 && recording.duty[k - 1] != recording.duty[k - 2]) close_stretch();
+      if (k == 1 && recording.duty[0] != recording.duty_before) close_stretch();
+      for (std::size_t i = 0; i < kParameters; ++i)
+        for (std::size_t j = 0; j < kParameters; ++j) run_sum[i] += inverse[i][j] * rows[k][j];
+    }
+    close_stretch();
+    for (double& v : systematic) v *= options.dead_band_m;
+  }
   for (std::size_t i = 0; i < kParameters; ++i) {
     Estimate& e = *estimates[i];
     e.value = best->theta[i];
     e.std_error = std::sqrt(std::max(0.0, s2 * inverse[i][i]));
-    e.low = e.value - fit.t_quantile * e.std_error;
-    e.high = e.value + fit.t_quantile * e.std_error;
+    e.systematic = systematic[i];
+    e.low = e.value - fit.t_quantile * e.std_error - e.systematic;
+    e.high = e.value + fit.t_quantile * e.std_error + e.systematic;
     for (std::size_t j = 0; j < kParameters; ++j) {
       const double norm = std::sqrt(inverse[i][i] * inverse[j][j]);
       fit.correlation[i][j] = norm > 0.0 ? inverse[i][j] / norm : 0.0;
     }
   }
-  std::vector<double> residuals;
-  evaluate(d, best->theta, false, &residuals);
   double lag = 0.0, sum2 = 0.0;
   for (std::size_t k = 0; k < n; ++k) {
     sum2 += residuals[k] * residuals[k];

@@ -20,7 +20,8 @@ host::PlantParams identified_plant(const identify::Fit& fit, const identify::Rec
   return plant;
 }
 
-IdentifiedModel identified_table(const identify::Fit& fit, const std::string& source_csv) {
+IdentifiedModel identified_table(const identify::Fit& fit, const std::string& source_csv,
+                                 double dead_band_m) {
   IdentifiedModel id;
   id.source_csv = source_csv;
   id.method = "output-error least squares on the exact ZOH model (ldm-sim identify)";
@@ -32,6 +33,10 @@ IdentifiedModel identified_table(const identify::Fit& fit, const std::string& so
   id.gain_m_per_duty_stderr = fit.gain_m_per_duty.std_error;
   id.offset_m = fit.offset_m.value;
   id.offset_m_stderr = fit.offset_m.std_error;
+  id.dead_band_m = dead_band_m;
+  id.omega_rad_s_systematic = fit.omega_rad_s.systematic;
+  id.zeta_systematic = fit.zeta.systematic;
+  id.gain_m_per_duty_systematic = fit.gain_m_per_duty.systematic;
   id.coil_tau_s = fit.coil_tau_s.value;
   id.coil_tau_s_stderr = fit.coil_tau_s.std_error;
   id.correlation_omega_zeta = fit.correlation[identify::omega][identify::zeta];

@@ -19,9 +19,10 @@ namespace ldm::sim::cli {
 // validated: check PlantParams::validate().
 host::PlantParams identified_plant(const identify::Fit& fit, const identify::Recording& recording);
 
-// The [identified] table of the fit: estimates, standard errors, correlations and the fit's
-// figures, with the recording's file name.
-IdentifiedModel identified_table(const identify::Fit& fit, const std::string& source_csv);
+// The [identified] table of the fit: estimates, standard errors, the dead band's shares (the band
+// the fit was given, identify::Options::dead_band_m), correlations and the fit's figures, with
+// the recording's file name.
+IdentifiedModel identified_table(const identify::Fit& fit, const std::string& source_csv, double dead_band_m);
 
 // The whole coil of a sensorless fit given the moving mass (identify::CurrentOptions::mass_kg: the
 // fit has the force constant): stiffness m w^2, damping 2 zeta_m w m, force constant = back-EMF

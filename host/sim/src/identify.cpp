@@ -259,7 +259,9 @@ int run_identify(const IdentifyOptions& options) {
   if (std::string bad = identify::parse_csv(text, recording); !bad.empty()) return bad_input(bad);
   text.clear();
   text.shrink_to_fit();
-  const identify::Result result = identify::identify(recording);
+  identify::Options fit_options;
+  fit_options.dead_band_m = options.dead_band_m;
+  const identify::Result result = identify::identify(recording, fit_options);
   if (result.failure == identify::Failure::bad_input) return bad_input(result.error);
   if (!result.ok()) return failed(result.error);
   const identify::Fit& fit = result.fit;
@@ -277,7 +279,7 @@ int run_identify(const IdentifyOptions& options) {
 
   const std::string csv_name = std::filesystem::path(path).filename().string();
   if (!options.out_path.empty()) {
-    const IdentifiedModel id = identified_table(fit, csv_name);
+    const IdentifiedModel id = identified_table(fit, csv_name, options.dead_band_m);
     const std::string comment =
         "Identified by `ldm-sim identify` from " + csv_name +
         ".\n[plant] is the ideal plant (inductance, back-EMF and friction 0) with the identified omega, zeta "
@@ -285,8 +287,9 @@ int run_identify(const IdentifyOptions& options) {
         "depend on\nthem): stiffness = m w^2, damping = 2 zeta sqrt(k m), force constant = g k R / V. The "
         "end "
         "stops are\nthe default plant's, widened to the positions recorded: set them to the drive's stroke.\n"
-        "[identified] holds the estimates and their standard errors (intervals: value +- t_quantile x "
-        "stderr);\ncoil_tau_s is the lag of the coil's current behind the duty (0: not kept), which "
+        "[identified] holds the estimates and their standard errors (intervals: value +- (t_quantile x "
+        "stderr + systematic),\nthe systematic share that of the friction's dead band given, dead_band_m); "
+        "coil_tau_s is the lag of the coil's current behind the duty (0: not kept), which "
         "[plant] leaves out.";
     if (std::string bad = write_file(options.out_path, plant_file_text(plant, &id, comment)); !bad.empty())
       return failed("--out: " + bad);
@@ -308,8 +311,10 @@ int run_identify(const IdentifyOptions& options) {
     for (const auto& [name, e] : estimates) {
       j[name] = e->value;
       j[std::string(name) + "_stderr"] = e->std_error;
+      j[std::string(name) + "_systematic"] = e->systematic;
       j[std::string(name) + "_interval"] = interval(*e);
     }
+    j["dead_band_m"] = options.dead_band_m;
     j["coil_lag"] = fit.coil_lag;
     j["coil_lag_f"] = fit.coil_lag_f;
     j["coil_lag_f_limit"] = fit.coil_lag_f_limit;
@@ -359,6 +364,12 @@ int run_identify(const IdentifyOptions& options) {
   }
   out += format("intervals: value +- t(0.975, n - %g)", static_cast<double>(fit.parameters)) +
          format(" = %.4f x stderr, assuming white residuals", fit.t_quantile) +
+         (options.dead_band_m > 0.0
+              ? format(", + the worst shift of a %.4g mm dead band", options.dead_band_m * 1e3) +
+                    format(" (omega %.3g rad/s", fit.omega_rad_s.systematic) +
+                    format(", zeta %.3g", fit.zeta.systematic) +
+                    format(", gain %.3g m per duty)", fit.gain_m_per_duty.systematic)
+              : std::string()) +
          format("; correlation omega-zeta %.3f", fit.correlation[identify::omega][identify::zeta]) +
          format(", omega-gain %.3f", fit.correlation[identify::omega][identify::gain]) +
          format(", zeta-gain %.3f\n", fit.correlation[identify::zeta][identify::gain]);

@@ -100,7 +100,7 @@ struct Flags {
   std::string robustness_out = "robustness-out", robustness_points = "41";
   bool robustness_no_bound = false;
   std::string identify_csv, identify_out, identify_tick_us, identify_signal = "position", identify_supply,
-                                                            identify_mass;
+                                                            identify_mass, identify_dead_band;
   bool identify_json = false;
   std::map<std::string, CLI::Option*> given;  // flag name -> option, to ask count()
 };
@@ -382,15 +382,17 @@ SimOptions build(const Flags& f) {
     c.robust_omega_pct = number_of("--robust-omega-pct", f.robust_omega_pct);
     c.robust_zeta_pct = number_of("--robust-zeta-pct", f.robust_zeta_pct);
     // Without the flags, a plant file from `ldm-sim identify --out` gives the set: its ~95 %
-    // intervals (t quantile x standard error), relative to the identified values, in %.
+    // intervals (t quantile x standard error, plus the dead band's share when one was given),
+    // relative to the identified values, in %.
     const bool from_identified =
         identified && (!was_given(f, "--robust-omega-pct") || !was_given(f, "--robust-zeta-pct"));
     if (from_identified) {
       const IdentifiedModel& m = *identified;
       if (!was_given(f, "--robust-omega-pct"))
-        c.robust_omega_pct = 100.0 * m.t_quantile * m.omega_rad_s_stderr / m.omega_rad_s;
+        c.robust_omega_pct =
+            100.0 * (m.t_quantile * m.omega_rad_s_stderr + m.omega_rad_s_systematic) / m.omega_rad_s;
       if (!was_given(f, "--robust-zeta-pct"))
-        c.robust_zeta_pct = 100.0 * m.t_quantile * m.zeta_stderr / m.zeta;
+        c.robust_zeta_pct = 100.0 * (m.t_quantile * m.zeta_stderr + m.zeta_systematic) / m.zeta;
       s.robust_from = identified_from;
     }
     const std::string from =
@@ -632,6 +634,12 @@ s^2 = RSS / (n - p), p = 4 or 5; intervals value +- t(0.975, n - p) x stderr. Th
 residuals: the residuals' lag-1 autocorrelation is
 printed, with a note when it is far from 0 (the model misses part of the response, or the sensor's
 noise is coloured: the intervals are then too narrow).
+Friction: stiction stops the coil anywhere within a dead band +-B of the rest the model gives
+(B = friction / stiffness), which biases the gain (a 5 mm move: about -0.5 % on the default plant)
+and which the noise's intervals do not cover. --dead-band-mm B (measure it as half the difference
+between the rests of one duty approached from below and from above) widens each interval by the
+worst shift offsets of +-B, one per stretch of constant duty, give the estimate to first order
+(the *_systematic figures).
 --out plant.toml: a plant file for ldm-sim --plant (and ldm-node, ldmd): the ideal plant with the
 identified dynamics on the default plant's mass (0.01 kg), resistance (3.6 ohm) and supply (12 V),
 which the ideal model's response does not depend on (stiffness m w^2, damping 2 zeta sqrt(k m),
@@ -835,6 +843,11 @@ before the figures); 2 for bad input.)");
           "--signal current: the moving mass in kg (> 0); gives the gain (Kf = Ke), which the current "
           "alone does not; needed for --out")
       ->type_name("KG");
+  identify
+      ->add_option("--dead-band-mm", f.identify_dead_band,
+                   "--signal position: the friction's dead band in mm (>= 0; half the reversal of a "
+                   "bidirectional approach): the intervals include the worst shift it can give (default 0)")
+      ->type_name("MM");
   identify->footer(kIdentifyFooter);
   app.require_subcommand(0, 1);
 
@@ -924,6 +937,13 @@ before the figures); 2 for bad input.)");
         r.identify.mass_kg = number_of("identify: --mass-kg", f.identify_mass);
         if (!(r.identify.mass_kg > 0.0))
           fail("identify: --mass-kg: must be > 0 kg (got " + fmt(r.identify.mass_kg) + ")");
+      }
+      if (identify->count("--dead-band-mm") > 0) {
+        if (current) fail("identify: --dead-band-mm applies to --signal position only");
+        const double mm = number_of("identify: --dead-band-mm", f.identify_dead_band);
+        if (!(mm >= 0.0 && mm <= 1000.0))
+          fail("identify: --dead-band-mm: must be in 0..1000 mm (got " + fmt(mm) + ")");
+        r.identify.dead_band_m = mm * 1e-3;
       }
       if (current && !r.identify.out_path.empty() && r.identify.mass_kg == 0.0)
         fail(

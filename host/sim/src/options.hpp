@@ -47,6 +47,9 @@ struct IdentifyOptions {
   enum class Signal { position, current } signal = Signal::position;
   double supply_v = 0.0;  // --supply V: required with --signal current
   double mass_kg = 0.0;   // --mass-kg: the moving mass (0: not given); the current's gain needs it
+  // --dead-band-mm: the friction's dead band half-width in m (identify::Options::dead_band_m), 0
+  // when not given; --signal position only.
+  double dead_band_m = 0.0;
 };
 
 enum class Mode { simulate, paper, robustness, identify, exit };

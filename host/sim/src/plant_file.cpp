@@ -110,7 +110,7 @@ struct IdentifiedField {
   bool required;
   bool non_negative;
 };
-const std::array<IdentifiedField, 18> kIdentifiedFields{{
+const std::array<IdentifiedField, 22> kIdentifiedFields{{
     {"omega_rad_s", &I::omega_rad_s, true, false},
     {"omega_rad_s_stderr", &I::omega_rad_s_stderr, true, true},
     {"zeta", &I::zeta, true, false},
@@ -119,6 +119,10 @@ const std::array<IdentifiedField, 18> kIdentifiedFields{{
     {"gain_m_per_duty_stderr", &I::gain_m_per_duty_stderr, true, true},
     {"offset_m", &I::offset_m, false, false},
     {"offset_m_stderr", &I::offset_m_stderr, false, true},
+    {"dead_band_m", &I::dead_band_m, false, true},
+    {"omega_rad_s_systematic", &I::omega_rad_s_systematic, false, true},
+    {"zeta_systematic", &I::zeta_systematic, false, true},
+    {"gain_m_per_duty_systematic", &I::gain_m_per_duty_systematic, false, true},
     {"coil_tau_s", &I::coil_tau_s, false, true},
     {"coil_tau_s_stderr", &I::coil_tau_s_stderr, false, true},
     {"correlation_omega_zeta", &I::correlation_omega_zeta, false, false},

@@ -41,11 +41,16 @@ struct IdentifiedModel {
   double zeta = 0.0, zeta_stderr = 0.0;
   double gain_m_per_duty = 0.0, gain_m_per_duty_stderr = 0.0;
   double offset_m = 0.0, offset_m_stderr = 0.0;
+  // The friction's dead band the identification was told of (identify --dead-band-mm), and the
+  // worst shift it can give each estimate: the intervals are value -+ (t_quantile x stderr +
+  // systematic). 0 when none was given (and in files written before it was).
+  double dead_band_m = 0.0;
+  double omega_rad_s_systematic = 0.0, zeta_systematic = 0.0, gain_m_per_duty_systematic = 0.0;
   // The coil's lag (tau i' = u - i behind the duty), 0 when the identification did not keep it
   // (and in files written before it was identified).
   double coil_tau_s = 0.0, coil_tau_s_stderr = 0.0;
   double correlation_omega_zeta = 0.0, correlation_omega_gain = 0.0, correlation_zeta_gain = 0.0;
-  double t_quantile = 0.0;  // the intervals are value -+ t_quantile x stderr (~95 %)
+  double t_quantile = 0.0;  // the intervals are value -+ (t_quantile x stderr + systematic) (~95 %)
   double rms_residual_m = 0.0;
   double residual_lag1 = 0.0;
   double samples = 0.0;

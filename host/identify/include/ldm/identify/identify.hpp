@@ -58,17 +58,28 @@ struct Options {
   double zeta_min = 0.0;
   double zeta_max = 1.5;
   int max_iterations = 200;  // of each Levenberg-Marquardt run
+  // The half-width B of the friction's dead band, in m: stiction stops the coil anywhere within
+  // +-B of the rest the model gives (B = friction / stiffness for Coulomb friction). Half the
+  // difference between the rests of one duty approached from below and from above (the reversal
+  // error of a bidirectional approach) measures it. The estimates' intervals then include the
+  // worst shift such offsets, one per stretch of constant duty, can give (Estimate::systematic;
+  // the first order of the fit's response to them). 0: the intervals are the noise's alone.
+  double dead_band_m = 0.0;
   // Fit the coil's lag tau too (kept when the F-test supports it); false: the second-order
   // model only (tau = 0).
   bool fit_coil_lag = true;
 };
 
-// One parameter: its estimate, standard error and ~95 % interval value -+ t x std_error.
+// One parameter: its estimate, standard error and ~95 % interval value -+ (t x std_error +
+// systematic).
 struct Estimate {
   double value = 0.0;
   double std_error = 0.0;
   double low = 0.0;
   double high = 0.0;
+  // The worst shift a friction dead band of Options::dead_band_m can give the estimate (0 without
+  // one); the interval includes it.
+  double systematic = 0.0;
 };
 
 // The parameters in the order of Fit::correlation.
