@@ -9,7 +9,8 @@ add_executable(ldmctl
   src/bus.cpp
   src/commands.cpp
   src/calibrate.cpp)
-# ldm_identify: calibrate's identification of omega and zeta from the recorded coil current.
-target_link_libraries(ldmctl PRIVATE ldm_firmware ldm_hal_linux ldm_runtime ldm_host_text ldm_identify CLI11::CLI11
+# ldm_identify: calibrate's identification of omega and zeta from the recorded coil current;
+# ldm_sim: curve's table syntax and its rounding (sim::parse_curve, sim::curve_for).
+target_link_libraries(ldmctl PRIVATE ldm_firmware ldm_hal_linux ldm_runtime ldm_host_text ldm_identify ldm_sim CLI11::CLI11
                       nlohmann_json::nlohmann_json)
 target_compile_definitions(ldmctl PRIVATE LDM_VERSION="${PROJECT_VERSION}")

@@ -73,6 +73,7 @@ constexpr std::uint32_t min_trace_events(std::span<const TimedCommand> seq) {
         if (fault) idle = true;
         fault = false;
         break;
+      case CommandKind::curve: break;
     }
   }
   return n;

@@ -53,10 +53,10 @@ std::string read_text(const std::string& path) {
 // The typed messages, in the table's order.
 using AllTypes = std::tuple<Heartbeat, Estop, Error, Move, PaperTimes, Stages, Stop, ClearFault, GetParam,
                             SetParam, ParamValue, SaveParams, Status, Calibrate, RecordRead, RecordData,
-                            RecordInfo, RecordExcitation, RecordScale>;
+                            RecordInfo, RecordExcitation, RecordScale, CurveEntry, CurveInfo>;
 // The table's size, and its signals and the values just outside their ranges, counted by hand.
-constexpr std::size_t kMessageCount = 19;
-constexpr int kSignalCount = 46;
+constexpr std::size_t kMessageCount = 21;
+constexpr int kSignalCount = 53;
 template <class F>
 void for_each_type(F&& f) {
   std::apply([&](auto... t) { (f(t), ...); }, AllTypes{});
@@ -317,9 +317,21 @@ TEST(CanCodec, ValuesJustOutsideTheirRangeAreRefusedWithTheSignalsIndex) {
   EXPECT_EQ(decode<Calibrate>(f).bad, 1);
   f = pack(message_of(Cmd::record_read), 1, {0, 0});
   EXPECT_EQ(decode<RecordRead>(f).bad, 1);
-  // 18 in the first thirteen messages, 17 in the calibration recording's six.
-  std::printf("figure can_codec_out_of_range_values %d values (limit 35)\n", refused);
-  EXPECT_EQ(refused, 35);
+  f = pack(message_of(Cmd::curve), 1, {0, 17, 0, 0});
+  EXPECT_EQ(decode<CurveEntry>(f).reason, Reason::out_of_range);
+  EXPECT_EQ(decode<CurveEntry>(f).bad, 1);
+  f = pack(message_of(Cmd::curve), 1, {0, 2, 65'537, 0});
+  EXPECT_EQ(decode<CurveEntry>(f).bad, 2);
+  f = pack(message_of(Cmd::curve), 1, {0, 2, -65'537, 0});
+  EXPECT_EQ(decode<CurveEntry>(f).bad, 2);
+  f = pack(message_of(Cmd::curve), 1, {0, 2, 0, -(std::int64_t{1} << 30)});
+  EXPECT_EQ(decode<CurveEntry>(f).bad, 3);
+  f = pack(message_of(Cmd::curve_info), 1, {17, 0, 0});
+  EXPECT_EQ(decode<CurveInfo>(f).bad, 0);
+  // 18 in the first thirteen messages, 17 in the calibration recording's six, 5 in the curve's
+  // two (Curve's count, duty_q16 both sides, rest_nm below; CurveInfo's count).
+  std::printf("figure can_codec_out_of_range_values %d values (limit 40)\n", refused);
+  EXPECT_EQ(refused, 40);
 }
 
 void expect_frame(const CanFrame& f, std::uint16_t id, std::vector<std::uint8_t> bytes) {
@@ -373,6 +385,32 @@ TEST(CanCodec, KnownFramesAreBitExact) {
                {0xA0, 0x0F, 0xC8, 0x00, 0x12, 0xFD, 0x64, 0x00});
   // RecordScale{12 bits, zero 2048, 8192 mA}.
   expect_frame(encode(1, RecordScale{12, 2048, 8192}), 0x033, {0x0C, 0x00, 0x08, 0x00, 0x20, 0x00, 0x00});
+  // Curve{point 0 of 3: -50 % holds -12 mm}: id 0x034; index | count << 4 = 0x30, -32768 in 18 bits
+  // from bit 9, -12,000,000 in 31 bits from bit 27.
+  expect_frame(encode(1, CurveEntry{0, 3, -32'768, -12'000'000}), 0x034,
+               {0x30, 0x00, 0x00, 0x07, 0x28, 0x47, 0xFA, 0x03});
+  expect_frame(encode(1, CurveEntry{2, 3, 32'768, 9'000'000}), 0x034,
+               {0x32, 0x00, 0x00, 0x01, 0xA2, 0x4A, 0x04, 0x00});
+  expect_frame(encode(1, CurveEntry{0, 0, 0, 0}), 0x034, {0, 0, 0, 0, 0, 0, 0, 0});  // clear
+  // CurveInfo{3 points, their checksum 0xF582, not pending}: id 0x035.
+  expect_frame(encode(1, CurveInfo{3, 0xF582, false}), 0x035, {0x03, 0x82, 0xF5, 0x00});
+}
+
+// The checksum is CRC-16/CCITT-FALSE: its check value over "123456789" is 0x29B1, no points give
+// 0xFFFF, and the 3 points of the example above 0xF582 (a Curve built from them alike).
+TEST(CanCodec, CurveChecksumIsCrc16CcittFalse) {
+  std::uint16_t crc = 0xFFFF;
+  for (const char c : std::string("123456789")) crc = crc16_ccitt(crc, static_cast<std::uint8_t>(c));
+  EXPECT_EQ(crc, 0x29B1);
+  EXPECT_EQ(curve_checksum(std::span<const ldm::CurvePoint>{}), 0xFFFF);
+  EXPECT_EQ(curve_checksum(static_cast<const ldm::Curve*>(nullptr)), 0xFFFF);
+  const ldm::CurvePoint points[] = {{ldm::Duty::from_q16(-32'768), ldm::PositionNm{-12'000'000}},
+                                    {ldm::Duty::from_q16(0), ldm::PositionNm{0}},
+                                    {ldm::Duty::from_q16(32'768), ldm::PositionNm{9'000'000}}};
+  EXPECT_EQ(curve_checksum(points), 0xF582);
+  const ldm::Curve c = ldm::make_curve(points).value();
+  EXPECT_EQ(curve_checksum(&c), 0xF582);
+  static_assert(curve_checksum(std::span<const ldm::CurvePoint>{}) == 0xFFFF);
 }
 
 // Move's robust fields (protocol version 2): every value 0..50 of each round-trips with the other

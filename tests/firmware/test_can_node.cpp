@@ -493,6 +493,271 @@ TEST(CanNode, AStageAtTheReportedLimitIsTaken) {
   EXPECT_NEAR(r.x_mm(), kGain * 0.6 * 1e3, 0.01);
 }
 
+// ---- the static curve's upload (Curve, CurveInfo) ----
+
+// A bent table: 12 mm at -50 %, 0 at 0, 9 mm at +50 % (its checksum is the protocol example's).
+const CurvePoint kBent[] = {{Duty::from_q16(-32'768), PositionNm{-12'000'000}},
+                            {Duty::from_q16(0), PositionNm{0}},
+                            {Duty::from_q16(32'768), PositionNm{9'000'000}}};
+
+template <class R>
+void upload(R& r, std::span<const CurvePoint> points) {
+  const auto n = static_cast<std::uint8_t>(points.size());
+  for (std::uint8_t i = 0; i < n; ++i) r.send(CurveEntry{i, n, points[i].duty.q16(), points[i].rest.nm()});
+}
+template <class R>
+CurveInfo curve_info(R& r) {
+  r.raw(frame_id(kNode, Cmd::curve_info), {}, true);
+  r.tick(1);
+  const auto info = r.template take<CurveInfo>();
+  EXPECT_EQ(info.size(), 1u);
+  return info.empty() ? CurveInfo{} : info.front();
+}
+
+// Uploaded in order from rest (safe, then holding a finished move): installed; the hold of every
+// target is the table's from then on, the estimate at rest is the table's rest of the held duty,
+// CurveInfo says so; a start-up table (AppConfig::curve) is replaced the same way.
+TEST(CanNodeCurve, AnUploadInOrderFromRestIsInstalledAndTheHoldsFollowIt) {
+  Rig r;
+  r.tick(2);
+  const Duty linear_hold = r.app.hold_duty(PositionNm{6'000'000}).value();
+  EXPECT_EQ(curve_info(r).count, 0);
+  upload(r, kBent);
+  r.tick(2);
+  EXPECT_TRUE(r.take<Error>().empty());
+  ASSERT_NE(r.app.curve(), nullptr);
+  const Curve expected = make_curve(kBent).value();
+  EXPECT_EQ(r.app.curve()->size(), 3u);
+  for (std::size_t i = 0; i < 3; ++i) EXPECT_EQ(r.app.curve()->point(i), kBent[i]);
+  CurveInfo info = curve_info(r);
+  EXPECT_EQ(info.count, 3);
+  EXPECT_EQ(info.checksum, curve_checksum(kBent));
+  EXPECT_EQ(info.checksum, 0xF582);
+  EXPECT_FALSE(info.pending);
+  // 6 mm: 66.7 mm per full duty says 9.00 %; the table (9 mm at 50 %) says 33.33 %.
+  const Duty table_hold = r.app.hold_duty(PositionNm{6'000'000}).value();
+  EXPECT_EQ(table_hold.q16(), expected.hold_q16(6'000'000));
+  EXPECT_NE(table_hold, linear_hold);
+  std::printf("figure can_node_curve_hold_6mm %.3f %% (limit %.3f)\n", table_hold.q16() * 100.0 / Duty::kOne,
+              static_cast<double>(expected.hold_q16(6'000'000)) * 100.0 / Duty::kOne);
+  // A move plans the table's hold, and from there a second table moves the estimate to its rest
+  // of that duty (the coil does not move).
+  r.send(Move{6000, 0});
+  r.tick(10'000);  // 1 s: the estimate settled at the table's rest of the hold (to a nanometre)
+  ASSERT_TRUE(r.take<Error>().empty());
+  EXPECT_EQ(r.app.status().applied, table_hold.clamped(r.app.limit()));
+  // (the fixed-point model's own rest lies within a few hundred nm of the one it is given)
+  const std::int32_t e_before = r.app.status().estimate.nm();
+  EXPECT_NEAR(e_before, expected.rest_nm(table_hold), 200);
+  const double x_before = r.x_mm();
+  const CurvePoint steeper[] = {{Duty::from_q16(-65'536), PositionNm{-20'000'000}},
+                                {Duty::from_q16(65'536), PositionNm{20'000'000}}};
+  upload(r, steeper);
+  r.tick(2);
+  EXPECT_TRUE(r.take<Error>().empty());
+  ASSERT_NE(r.app.curve(), nullptr);
+  EXPECT_EQ(r.app.curve()->size(), 2u);
+  const Curve s2 = make_curve(steeper).value();
+  // The estimate moved by the change of the held duty's rest: as far from the new rest as from the old.
+  const std::int32_t e_after = r.app.status().estimate.nm();
+  EXPECT_NEAR(e_after - s2.rest_nm(table_hold), e_before - expected.rest_nm(table_hold), 2);
+  std::printf("figure can_node_curve_estimate_shift %d nm (limit %d)\n", e_after - e_before,
+              s2.rest_nm(table_hold) - expected.rest_nm(table_hold));
+  EXPECT_NEAR(r.x_mm(), x_before, 1e-4);  // (the plant still settling by nanometres)
+  EXPECT_EQ(curve_info(r).checksum, curve_checksum(steeper));
+}
+
+TEST(CanNodeCurve, AStartUpTableIsReplacedAndClearedByUploads) {
+  const Curve start = make_curve(kBent).value();
+  Rig r;
+  TestApp app{r.bridge, r.dog, r.lock, r.model,
+              AppConfig{Duty::from_centi_pct(6000), Ticks{4}, Ticks{0}, &start}};
+  app.start();
+  Rig::NodeT node{app, r.params, r.store};
+  auto tick = [&](int n) {
+    for (int i = 0; i < n; ++i) {
+      app.on_tick();
+      app.poll();
+      node.poll(r.port);
+      r.clock.advance();
+    }
+  };
+  tick(2);
+  EXPECT_EQ(app.curve(), &start);
+  const CurvePoint two[] = {{Duty::from_q16(-65'536), PositionNm{-20'000'000}},
+                            {Duty::from_q16(65'536), PositionNm{20'000'000}}};
+  for (std::uint8_t i = 0; i < 2; ++i)
+    node.receive(encode(kNode, CurveEntry{i, 2, two[i].duty.q16(), two[i].rest.nm()}));
+  tick(2);
+  ASSERT_NE(app.curve(), nullptr);
+  EXPECT_NE(app.curve(), &start);
+  EXPECT_EQ(app.curve()->point(1), two[1]);
+  node.receive(encode(kNode, CurveEntry{0, 0, 0, 0}));
+  tick(2);
+  EXPECT_EQ(app.curve(), nullptr);
+  EXPECT_TRUE(r.take<Error>().empty());
+}
+
+// Out of sequence: profile_incomplete with the index expected, and nothing of it is used.
+TEST(CanNodeCurve, OutOfSequenceIsRefusedAndNothingIsUsed) {
+  Rig r;
+  r.tick(2);
+  r.send(CurveEntry{1, 3, 0, 0});  // no upload begun
+  r.tick(1);
+  Error e = r.only_error();
+  EXPECT_EQ(e.command, static_cast<std::uint8_t>(Cmd::curve));
+  EXPECT_EQ(e.reason, Reason::profile_incomplete);
+  EXPECT_EQ(e.detail, 0);
+  r.send(CurveEntry{0, 3, kBent[0].duty.q16(), kBent[0].rest.nm()});
+  r.send(CurveEntry{2, 3, kBent[2].duty.q16(), kBent[2].rest.nm()});  // 1 skipped
+  r.tick(1);
+  e = r.only_error();
+  EXPECT_EQ(e.reason, Reason::profile_incomplete);
+  EXPECT_EQ(e.detail, 1);
+  r.send(CurveEntry{0, 3, kBent[0].duty.q16(), kBent[0].rest.nm()});
+  r.send(CurveEntry{1, 4, kBent[1].duty.q16(), kBent[1].rest.nm()});  // the count changed
+  r.tick(1);
+  e = r.only_error();
+  EXPECT_EQ(e.reason, Reason::profile_incomplete);
+  EXPECT_EQ(e.detail, 1);
+  r.send(CurveEntry{2, 3, kBent[2].duty.q16(), kBent[2].rest.nm()});  // the rest of a dropped one
+  r.tick(3);
+  EXPECT_EQ(r.only_error().detail, 0);
+  EXPECT_EQ(r.app.curve(), nullptr);
+  EXPECT_EQ(curve_info(r).count, 0);
+  // A new index 0 over an unfinished upload: that one is refused, the new one installed.
+  r.send(CurveEntry{0, 3, kBent[0].duty.q16(), kBent[0].rest.nm()});
+  upload(r, kBent);
+  r.tick(2);
+  e = r.only_error();
+  EXPECT_EQ(e.reason, Reason::profile_incomplete);
+  EXPECT_EQ(e.detail, 1);
+  EXPECT_EQ(curve_info(r).count, 3);
+}
+
+// A table make_curve refuses: out_of_range, detail 256 x (rule + 1) + point, and the table
+// installed before stays, bit for bit.
+TEST(CanNodeCurve, ABadTableIsRefusedWithItsRuleAndNothingChanges) {
+  Rig r;
+  r.tick(2);
+  upload(r, kBent);
+  r.tick(2);
+  ASSERT_TRUE(r.take<Error>().empty());
+  const Curve* before = r.app.curve();
+  ASSERT_NE(before, nullptr);
+  const Curve copy = *before;
+  const struct {
+    std::vector<CurvePoint> points;
+    CurveError rule;
+    unsigned point;
+  } cases[] = {
+      {{kBent[0]}, CurveError::too_few_points, 0},
+      {{kBent[0], kBent[1], {Duty::from_q16(0), PositionNm{9'000'000}}},
+       CurveError::duties_not_increasing,
+       2},
+      {{kBent[0], {Duty::from_q16(0), PositionNm{-12'000'000}}}, CurveError::positions_not_increasing, 1},
+      {{kBent[0], kBent[1], {Duty::from_q16(65'536), PositionNm{1}}}, CurveError::slope_out_of_range, 2},
+      {{{Duty::from_q16(-100), PositionNm{-1'000'000'000}}, {Duty::from_q16(100), PositionNm{1'000'000'000}}},
+       CurveError::slope_out_of_range,
+       1},
+      {{{Duty::from_q16(0), PositionNm{600'000'000}}, {Duty::from_q16(2'000), PositionNm{616'000'000}}},
+       CurveError::reach_out_of_range,
+       0},
+  };
+  int refused = 0;
+  for (const auto& c : cases) {
+    upload(r, c.points);
+    r.tick(2);
+    const Error e = r.only_error();
+    EXPECT_EQ(e.command, static_cast<std::uint8_t>(Cmd::curve));
+    EXPECT_EQ(e.reason, Reason::out_of_range);
+    EXPECT_EQ(e.detail, kCurveRuleDetail * (static_cast<unsigned>(c.rule) + 1) + c.point)
+        << to_string(c.rule);
+    EXPECT_EQ(r.app.curve(), before);
+    for (std::size_t i = 0; i < copy.size(); ++i) EXPECT_EQ(r.app.curve()->point(i), copy.point(i));
+    EXPECT_EQ(r.app.curve()->segment_gain(0), copy.segment_gain(0));
+    refused += e.reason == Reason::out_of_range ? 1 : 0;
+  }
+  EXPECT_EQ(curve_info(r).checksum, curve_checksum(kBent));
+  std::printf("figure can_node_curve_bad_tables_refused %d tables (limit 6)\n", refused);
+}
+
+// Not at rest: busy detail 1 while a move plays (the node sees it), and when the move came in the
+// same tick as the table (the App's tick sees it: the Error a tick later); faulted in the fault
+// state. Nothing changes.
+TEST(CanNodeCurve, WhileMovingOrFaultedTheTableIsRefused) {
+  Rig r;
+  r.send(Move{8000, 0});
+  r.tick(40);
+  upload(r, kBent);
+  r.tick(2);
+  Error e = r.only_error();
+  EXPECT_EQ(e.reason, Reason::busy);
+  EXPECT_EQ(e.detail, kBusyNotAtRest);
+  EXPECT_EQ(r.app.curve(), nullptr);
+  r.tick(3000);
+  r.take<Error>();
+  r.send(Move{2000, 0});
+  upload(r, kBent);  // the node's status still says done: the App's tick refuses it
+  r.tick(3);
+  e = r.only_error();
+  EXPECT_EQ(e.command, static_cast<std::uint8_t>(Cmd::curve));
+  EXPECT_EQ(e.reason, Reason::busy);
+  EXPECT_EQ(e.detail, kBusyNotAtRest);
+  EXPECT_EQ(r.app.curve(), nullptr);
+  r.tick(3000);
+  EXPECT_NEAR(r.x_mm(), 2.0, 0.002);  // the move played on the linear gain
+  r.send(Estop{});
+  r.tick(2);
+  upload(r, kBent);
+  r.tick(2);
+  e = r.only_error();
+  EXPECT_EQ(e.reason, Reason::faulted);
+  EXPECT_EQ(r.app.curve(), nullptr);
+  EXPECT_EQ(curve_info(r).count, 0);
+}
+
+// Clear (index 0 count 0) restores the linear gain bit for bit: the holds, the rests and the
+// plan of a move are those of a node that never had a table.
+TEST(CanNodeCurve, ClearRestoresTheLinearGainBitForBit) {
+  Rig with;
+  Rig without;
+  with.tick(2);
+  without.tick(2);
+  upload(with, kBent);
+  with.tick(2);
+  ASSERT_NE(with.app.curve(), nullptr);
+  with.send(CurveEntry{0, 0, 0, 0});
+  with.tick(2);
+  EXPECT_TRUE(with.take<Error>().empty());
+  EXPECT_EQ(with.app.curve(), nullptr);
+  const CurveInfo info = curve_info(with);
+  EXPECT_EQ(info.count, 0);
+  EXPECT_EQ(info.checksum, 0xFFFF);
+  int compared = 0;
+  for (std::int32_t x = -30'000'000; x <= 30'000'000; x += 1'234'567, ++compared) {
+    const auto a = with.app.hold_duty(PositionNm{x});
+    const auto b = without.app.hold_duty(PositionNm{x});
+    ASSERT_EQ(a.ok(), b.ok());
+    if (a.ok()) {
+      EXPECT_EQ(a.value(), b.value());
+    }
+    const Duty d = Duty::from_q16(x / 1000);
+    EXPECT_EQ(with.app.rest_nm(d), without.app.rest_nm(d));
+  }
+  with.tick(1);
+  without.tick(6);  // both at tick 8
+  ASSERT_EQ(with.app.status().tick, without.app.status().tick);
+  with.send(Move{7000, 0});
+  without.send(Move{7000, 0});
+  with.tick(3000);
+  without.tick(3000);
+  EXPECT_EQ(with.app.last_plan(), without.app.last_plan());
+  EXPECT_EQ(with.app.status().estimate, without.app.status().estimate);
+  EXPECT_EQ(with.x_mm(), without.x_mm());
+  std::printf("figure can_node_curve_clear_points_compared %d points (limit 49)\n", compared);
+}
+
 }  // namespace
 
 namespace {

@@ -21,8 +21,9 @@
 // Invariants (__builtin_trap on violation):
 //   - the bridge never drives beyond the duty limit, and is off in the fault state and right
 //     after an Estop frame for this node or the broadcast is received;
-//   - every frame the node sends is a node message (Heartbeat, Error, ParamValue, Status) with
-//     this node's id, a data frame of its exact length, that the node's own codec decodes;
+//   - every frame the node sends is a node message (Heartbeat, Error, ParamValue, Status,
+//     CurveInfo) with this node's id, a data frame of its exact length, that the node's own codec
+//     decodes;
 //   - while a robust Move is planned, no heartbeat composed then says move_done (one that waited
 //     for a full port says what it said when it was due); the planner is only asked
 //     what the node may ask (the App's calibration and limit, uncertainty within 0..50 %) and

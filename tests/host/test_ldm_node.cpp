@@ -10,6 +10,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <optional>
 #include <sstream>
 #include <stdexcept>
 #include <string>
@@ -225,6 +226,47 @@ TEST(ParamFile, SaveThenLoadGivesEveryParameterBack) {
   ASSERT_EQ(store.save(saved), 0u);
   EXPECT_EQ(read_text(store.path()), first);
   EXPECT_EQ(first, ldm::node::format_params(saved));
+}
+
+// The static curve SaveParams stores: back bit for bit; none saved, none loaded; a table the
+// firmware refuses, or half of one, is one message naming the file and the line.
+TEST(ParamFile, TheSavedCurveLoadsBackAndABadOneIsRefused) {
+  TempDir dir;
+  ParamFile store{(dir / "node.toml").string(), nullptr};
+  const ldm::CurvePoint points[] = {{ldm::Duty::from_q16(-32'768), ldm::PositionNm{-12'000'000}},
+                                    {ldm::Duty::from_q16(0), ldm::PositionNm{0}},
+                                    {ldm::Duty::from_q16(32'768), ldm::PositionNm{9'000'000}}};
+  const ldm::Curve table = ldm::make_curve(points).value();
+  const NodeParams saved = sample_params();
+  ASSERT_EQ(store.save(saved, &table), 0u) << store.last_error();
+  NodeParams loaded;
+  ParamsGiven given;
+  bool found = false;
+  std::optional<ldm::Curve> curve;
+  ASSERT_FALSE(store.load(loaded, given, found, &curve));
+  EXPECT_EQ(loaded, saved);
+  ASSERT_TRUE(curve.has_value());
+  ASSERT_EQ(curve->size(), 3u);
+  for (std::size_t i = 0; i < 3; ++i) EXPECT_EQ(curve->point(i), points[i]);
+  EXPECT_EQ(ldm::can::curve_checksum(&*curve), ldm::can::curve_checksum(points));
+  ASSERT_EQ(store.save(saved), 0u);
+  ASSERT_FALSE(store.load(loaded, given, found, &curve));
+  EXPECT_FALSE(curve.has_value());
+  const struct {
+    const char* keys;
+    const char* needle;
+  } bad[] = {{"curve_duty_q16 = [0, 0]\ncurve_rest_nm = [0, 1000000]\n",
+              "the saved curve: duties must increase strictly (no duplicates) (point 2)"},
+             {"curve_duty_q16 = [0, 100]\n", "curve_duty_q16 and curve_rest_nm come together"},
+             {"curve_duty_q16 = [0, 100]\ncurve_rest_nm = [0]\n", "arrays of integers of one length"},
+             {"curve_duty_q16 = [0, 70000]\ncurve_rest_nm = [0, 1000000]\n", "curve point 2: an integer"}};
+  for (const auto& b : bad) {
+    std::ofstream(store.path()) << ldm::node::format_params(saved) << b.keys;
+    const auto message = store.load(loaded, given, found, &curve);
+    ASSERT_TRUE(message.has_value()) << b.keys;
+    EXPECT_NE(message->find(store.path() + ": line "), std::string::npos) << *message;
+    EXPECT_NE(message->find(b.needle), std::string::npos) << *message;
+  }
 }
 
 TEST(ParamFile, ALeftoverTempFileFromACrashChangesNothing) {

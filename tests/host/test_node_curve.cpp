@@ -115,14 +115,18 @@ std::string measured_curve() {
 
 struct Landing {
   bool ok = false;
-  std::string why;    // when not ok
-  double x_mm = 0.0;  // the plant's position at exit
+  std::string why;         // when not ok
+  double x_mm = 0.0;       // the plant's position at exit
+  std::string before_out;  // the stdout of the `before` commands
 };
 
-// ldm-node on the bent plant (`node_args` added), one `ldmctl move` per target in turn (each with
-// --wait, then `settle_s` to come to rest), then SIGTERM: where the plant is.
+// ldm-node on the bent plant (`node_args` added), the ldmctl commands `before` (each must exit 0),
+// one `ldmctl move` per target in turn (each with --wait, then `settle_s` to come to rest), the
+// ldmctl commands `after`, then SIGTERM: where the plant is.
 Landing land(const Scratch& dir, const std::string& name, const std::vector<std::string>& node_args,
-             const std::vector<std::vector<std::string>>& moves, double settle_s) {
+             const std::vector<std::vector<std::string>>& moves, double settle_s,
+             const std::vector<std::vector<std::string>>& before = {},
+             const std::vector<std::vector<std::string>>& after = {}) {
   Landing r;
   const fs::path plant = dir / "bent.toml";
   if (!fs::exists(plant)) std::ofstream(plant) << kBentPlantFile;
@@ -142,7 +146,21 @@ Landing land(const Scratch& dir, const std::string& name, const std::vector<std:
     r.why = name + ": no socket: " + read_text(dir / (name + ".err"));
     return r;
   }
+  const auto run_ctl = [&](const std::vector<std::string>& cmd) {
+    std::vector<std::string> ctl{"--socket", sock, "--timeout-s", "60"};
+    ctl.insert(ctl.end(), cmd.begin(), cmd.end());
+    const int status = wait_for(spawn(LDMCTL_EXE, ctl, dir / "ctl.out", dir / "ctl.err"));
+    if (status != 0 && r.why.empty())
+      r.why = name + ": ldmctl " + cmd[0] + " exited " + std::to_string(status) + ": " +
+              read_text(dir / "ctl.err");
+    return status == 0;
+  };
+  for (const std::vector<std::string>& cmd : before) {
+    if (!run_ctl(cmd)) break;
+    r.before_out += read_text(dir / "ctl.out");
+  }
   for (std::vector<std::string> move : moves) {
+    if (!r.why.empty()) break;
     std::vector<std::string> ctl{"--socket", sock, "--timeout-s", "60", "move"};
     ctl.insert(ctl.end(), move.begin(), move.end());
     ctl.push_back("--wait");
@@ -154,6 +172,8 @@ Landing land(const Scratch& dir, const std::string& name, const std::vector<std:
     }
     std::this_thread::sleep_for(std::chrono::duration<double>(settle_s));
   }
+  for (const std::vector<std::string>& cmd : after)
+    if (r.why.empty()) run_ctl(cmd);
   kill(node, SIGTERM);
   const int status = wait_for(node);
   if (!r.why.empty()) return r;
@@ -208,6 +228,88 @@ TEST(LdmNodeCurve, TheRobustProfileEndsOnTheTablesHold) {
   std::printf("figure node_curve_robust_linear_error %.4g %% (limit >= 1)\n", error_pct(linear, 0, 10));
   EXPECT_LE(error_pct(table, 0, 10), 0.5);
   EXPECT_GE(error_pct(linear, 0, 10), 1.0);
+}
+
+// `ldmctl curve` uploads the measured table over the protocol (Curve frames, confirmed by
+// CurveInfo) to a node started without one: the move then lands as with --curve, where without the
+// upload the linear gain misses it; `ldmctl curve --clear` gives the linear gain back.
+TEST(LdmNodeCurve, AnUploadedTableLandsTheMoveWhereTheLinearGainMisses) {
+  Scratch dir;
+  const std::string curve = measured_curve();
+  const Landing uploaded = land(dir, "uploaded", {}, {{"10"}}, 0.5, {{"curve", curve}});
+  ASSERT_TRUE(uploaded.ok) << uploaded.why;
+  EXPECT_NE(uploaded.before_out.find("node 1 curve installed: 16 points, checksum 0x"), std::string::npos)
+      << uploaded.before_out;
+  const Landing linear = land(dir, "linear", {}, {{"10"}}, 0.5);
+  ASSERT_TRUE(linear.ok) << linear.why;
+  const Landing cleared = land(dir, "cleared", {}, {{"10"}}, 0.5, {{"curve", curve}, {"curve", "--clear"}});
+  ASSERT_TRUE(cleared.ok) << cleared.why;
+  EXPECT_NE(cleared.before_out.find("node 1 curve cleared"), std::string::npos) << cleared.before_out;
+  std::printf("figure node_curve_uploaded_error_10mm %.4g %% (limit 0.5)\n", error_pct(uploaded, 0, 10));
+  std::printf("figure node_curve_not_uploaded_error_10mm %.4g %% (limit >= 1)\n", error_pct(linear, 0, 10));
+  std::printf("figure node_curve_cleared_error_10mm %.4g %% (limit >= 1)\n", error_pct(cleared, 0, 10));
+  EXPECT_LE(error_pct(uploaded, 0, 10), 0.5);
+  EXPECT_GE(error_pct(linear, 0, 10), 1.0);
+  EXPECT_GE(error_pct(cleared, 0, 10), 1.0);
+  EXPECT_NEAR(cleared.x_mm, linear.x_mm, 1e-3);  // the clear is the linear gain (to the plant's settling)
+}
+
+// Refusals are one line and exit status 1 (the node's) or 2 (bad input, nothing sent).
+TEST(LdmNodeCurve, LdmctlCurveRefusalsAreOneLine) {
+  Scratch dir;
+  const int bad = wait_for(spawn(LDMCTL_EXE, {"--socket", (dir / "none.sock").string(), "curve", "10:5,5:6"},
+                                 dir / "out", dir / "err"));
+  std::string err = read_text(dir / "err");
+  EXPECT_EQ(bad, 2) << err;
+  EXPECT_NE(err.find("ldmctl: curve: curve table: point 2 (5 %, 6 mm): duties must increase"),
+            std::string::npos)
+      << err;
+  EXPECT_EQ(std::count(err.begin(), err.end(), '\n'), 1) << err;
+  // While a move plays the node refuses the table (busy, not at rest): exit 1, one line.
+  const fs::path plant = dir / "bent.toml";
+  std::ofstream(plant) << kBentPlantFile;
+  const std::string sock = (dir / "busy.sock").string();
+  const pid_t node =
+      spawn(LDM_NODE_EXE,
+            {"--socket", sock, "--node", "1", "--plant", plant.string(), "--duration-s", "60", "--quiet"},
+            dir / "node.out", dir / "node.err");
+  const auto until = Clock::now() + std::chrono::seconds(20);
+  while (!fs::exists(sock) && Clock::now() < until)
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  ASSERT_TRUE(fs::exists(sock)) << read_text(dir / "node.err");
+  // A staged profile of 10 % for 2 s before its hold: the table comes while it plays.
+  EXPECT_EQ(
+      wait_for(spawn(LDMCTL_EXE, {"--socket", sock, "stages", "10:2000", "5"}, dir / "out", dir / "err")), 0)
+      << read_text(dir / "err");
+  const int busy =
+      wait_for(spawn(LDMCTL_EXE, {"--socket", sock, "curve", measured_curve()}, dir / "out", dir / "err"));
+  err = read_text(dir / "err");
+  kill(node, SIGTERM);
+  wait_for(node);
+  EXPECT_EQ(busy, 1) << err;
+  EXPECT_NE(err.find("ldmctl: node 1 refused Curve: busy (a curve is taken at rest only"), std::string::npos)
+      << err;
+  EXPECT_EQ(std::count(err.begin(), err.end(), '\n'), 1) << err;
+}
+
+// With --params, save keeps the uploaded table: the node restarted without it (no --curve) lands
+// the move as the uploaded table does.
+TEST(LdmNodeCurve, SaveKeepsTheUploadedTableOverARestart) {
+  Scratch dir;
+  const std::string curve = measured_curve();
+  const std::string params = (dir / "node.toml").string();
+  const Landing first = land(dir, "first", {"--params", params}, {}, 0.0, {{"curve", curve}, {"save"}});
+  ASSERT_TRUE(first.ok) << first.why;
+  const std::string saved = read_text(params);
+  EXPECT_NE(saved.find("curve_duty_q16 = ["), std::string::npos) << saved;
+  const Landing restarted = land(dir, "restarted", {"--params", params}, {{"10"}}, 0.5);
+  ASSERT_TRUE(restarted.ok) << restarted.why;
+  std::printf("figure node_curve_saved_error_10mm %.4g %% (limit 0.5)\n", error_pct(restarted, 0, 10));
+  EXPECT_LE(error_pct(restarted, 0, 10), 0.5);
+  // The saved table over a --curve given at the start: still the saved one (the moves land alike).
+  const Landing over = land(dir, "over", {"--params", params, "--curve", "-50:-30,50:30"}, {{"10"}}, 0.5);
+  ASSERT_TRUE(over.ok) << over.why;
+  EXPECT_NEAR(over.x_mm, restarted.x_mm, 1e-3);
 }
 
 // --curve is ldm-sim's: the same rules, one line naming the flag.

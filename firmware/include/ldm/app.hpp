@@ -40,10 +40,11 @@ struct AppConfig {
   // 1 ms); a move from idle starts that much later, and the bridge is enabled at duty 0 first.
   Ticks wake{0};
   // The drive's static duty-to-position curve (curve.hpp), or nullptr for the model's linear
-  // gain. It must outlive the App and not change (both contexts read it). With one, every place
-  // the App turns a position into a duty or back uses it: the estimator's and the prediction's
-  // rests, the hold of every move (the optimal one plans with the curve's chord gain,
-  // plan_on_curve), the target of an uploaded profile, rest_nm() and hold_duty().
+  // gain. It must outlive the App and not change while the App uses it (every context reads it).
+  // With one, every place the App turns a position into a duty or back uses it: the estimator's
+  // and the prediction's rests, the hold of every move (the optimal one plans with the curve's
+  // chord gain, plan_on_curve), the target of an uploaded profile, rest_nm() and hold_duty().
+  // The start-up table: set_curve() replaces it at run time.
   const Curve* curve = nullptr;
 };
 
@@ -82,8 +83,8 @@ struct Status {
 };
 
 // `Bridge`, `Dog` and `Lock` are the board's (hal/ concepts). Contexts: one producer calls
-// submit()/submit_play(); the tick calls on_tick() (and play_sequence() before it); the main
-// loop calls poll() and next_refusal(); status() from any.
+// submit()/submit_play()/set_curve(); the tick calls on_tick() (and play_sequence() before it);
+// the main loop calls poll() and next_refusal(); status() from any.
 template <hal::HBridge Bridge, hal::Watchdog Dog, hal::Mutex Lock, std::size_t QueueSize = 8>
 class App {
  public:
@@ -95,7 +96,8 @@ class App {
         est_{model, initial, config.curve},
         dog_{dog},
         lead_{config.lead.count()},
-        lead_and_wake_{config.lead.count() + config.wake.count()} {}
+        lead_and_wake_{config.lead.count() + config.wake.count()},
+        curve_{config.curve} {}
 
   // Start (the scheduler has already turned the bridge off): latch the reason of an abnormal
   // reset, then start the watchdog.
@@ -112,14 +114,14 @@ class App {
   // Any context: the rest position duty `d` holds, by the App's calibration: the curve's
   // (Curve::rest_nm) when it has one, else the model's gain (Model::rest_nm).
   std::int32_t rest_nm(Duty d) const {
-    const Curve* curve = est_.curve();
+    const Curve* curve = this->curve();
     return curve != nullptr ? curve->rest_nm(d) : model_.rest_nm(d);
   }
   // Any context: the Q16 duty that holds `target`, the hold every move to it plans: the curve's
   // inverse (Curve::hold_q16) or target / gain, rounded to nearest; target_not_holdable when it is
   // not strictly within the limit.
   Expected<Duty, PlanError> hold_duty(PositionNm target) const {
-    const std::int64_t q16 = hold_q16_of(target);
+    const std::int64_t q16 = hold_q16_of(target, curve());
     if (fx::abs64(q16) >= sched_.limit().q16())
       return Expected<Duty, PlanError>::failure(PlanError::target_not_holdable);
     return Duty::from_q16(static_cast<std::int32_t>(q16));
@@ -151,6 +153,33 @@ class App {
     (void)queue_.push(c);
     return Reject::none;
   }
+  // Producer: replaces the static curve (AppConfig::curve, or the one set before) with `c`
+  // (nullptr: the model's linear gain), from rest only. Queued for the tick like a command, so the
+  // tick interrupt and the planner never see a table change under them: the next tick takes it
+  // before any command queued after it, and installs it only at rest (nothing commanded since the
+  // start or an e-stop, with the bridge off; or holding the latest move's hold, its plan done; no
+  // move taken in the same tick, no plan request unread), else refuses it (next_refusal(): in_fault
+  // in the fault state, else not_at_rest; `tag` is the command's). Installed, the estimator's rests
+  // are the new table's from that tick, its position moved by the change of the held duty's rest
+  // (at rest held by d: the new table's rest of d), and curve(), rest_nm(), hold_duty() and every
+  // later plan use it. `c` must outlive its use (until a later set_curve() has been taken, see
+  // curve_pending()) and not change. One change at a time: queue_full while one is pending (or
+  // the queue is full). Integer-only and wait-free in every context (no lock: the tick is the one
+  // writer of the estimator).
+  Reject set_curve(const Curve* c, std::uint8_t tag = 0) {
+    if (curve_pending() || queue_.full()) return refuse_at_producer(Reject::queue_full);
+    next_curve_ = c;  // published to the tick by the push (release); the tick reads it once
+    curve_change_.store(1, std::memory_order_relaxed);
+    Command cmd;
+    cmd.kind = CommandKind::curve;
+    cmd.tag = tag;
+    (void)queue_.push(cmd);
+    return Reject::none;
+  }
+  // Producer: a set_curve() the tick has not taken yet (installed or refused). Once false, curve()
+  // is what the tick installed, and a table no longer current (nor pending) is free to change.
+  bool curve_pending() const { return curve_change_.load(std::memory_order_acquire) != 0; }
+
   // Tick (before on_tick): queues the entries of a built-in sequence whose tick has come, in
   // order; one that finds the queue full waits for the next tick.
   void play_sequence(std::span<const TimedCommand> seq) {
@@ -242,8 +271,9 @@ class App {
   const Profile& last_plan() const { return last_plan_; }
   TickStamp last_plan_start() const { return last_plan_start_; }
   const Model& model() const { return model_; }
-  // Any context: AppConfig::curve (nullptr: the model's linear gain).
-  const Curve* curve() const { return est_.curve(); }
+  // Any context: the static curve installed (AppConfig::curve until a set_curve() is taken;
+  // nullptr: the model's linear gain).
+  const Curve* curve() const { return curve_.load(std::memory_order_acquire); }
   Duty limit() const { return sched_.limit(); }
   // Tick context (or with the tick stopped): the estimator's state.
   State estimate() const { return est_.state(); }
@@ -273,6 +303,7 @@ class App {
         current_valid_.store(0, std::memory_order_relaxed);  // over: no plan of it starts again
         return;
       case CommandKind::clear_fault: sched_.clear_fault(); return;
+      case CommandKind::curve: take_curve(c, now, accepted); return;
       case CommandKind::move:
       case CommandKind::play: break;
     }
@@ -288,6 +319,33 @@ class App {
     serial_.store(serial_.load(std::memory_order_relaxed) + 1, std::memory_order_relaxed);
     // An uploaded profile's target (the rest of its hold) is known once the main loop has it.
     target_nm_.store(c.kind == CommandKind::move ? c.target.nm() : kTargetOfPlan, std::memory_order_relaxed);
+  }
+
+  // Tick: the curve set_curve() queued, installed at rest (see there) or refused.
+  void take_curve(const Command& c, std::uint32_t now, bool accepted) {
+    const SchedulerState st = sched_.state_in_tick();
+    Reject why = Reject::none;
+    if (st == SchedulerState::fault) {
+      why = Reject::in_fault;
+    } else if (accepted || requests_.unread() || !done_in_tick(st)) {
+      why = Reject::not_at_rest;
+    }
+    if (why != Reject::none) {
+      refuse_at_tick(c.kind, c.tag, why, now);
+    } else {
+      est_.set_curve(next_curve_);
+      curve_.store(next_curve_, std::memory_order_release);
+    }
+    curve_change_.store(0, std::memory_order_release);
+  }
+  // Tick: nothing commanded since the start or an e-stop (bridge off), or the latest command's
+  // plan (the last one planned when the main loop refused it) plays its hold.
+  bool done_in_tick(SchedulerState st) const {
+    if (current_valid_.load(std::memory_order_relaxed) == 0) return st == SchedulerState::idle;
+    if (st != SchedulerState::running || !sched_.in_hold()) return false;
+    const std::uint32_t serial = serial_.load(std::memory_order_relaxed);
+    const bool refused = failed_serial_.load(std::memory_order_relaxed) == serial;
+    return sched_.active_command() == (refused ? planned_serial_.load(std::memory_order_relaxed) : serial);
   }
 
   // Tick: the snapshot for the current command, published for the main loop (with the command
@@ -319,9 +377,9 @@ class App {
       resnap_.store(1, std::memory_order_relaxed);  // another profile started: a new snapshot
       return;
     }
-    const State at_start =
-        predict(model_, r.state, playing, static_cast<std::uint32_t>(r.start.since(r.next)), sched_.limit(),
-                est_.curve());
+    const Curve* curve = this->curve();  // once: the tick installs a new one only at rest
+    const State at_start = predict(model_, r.state, playing,
+                                   static_cast<std::uint32_t>(r.start.since(r.next)), sched_.limit(), curve);
     Profile profile;
     PositionNm target = command.target;
     if (command.kind == CommandKind::play) {
@@ -335,9 +393,10 @@ class App {
         uploads_.drop_front();
       }
       profile = last_upload_.stages;
-      target = PositionNm{rest_nm(profile.hold_duty().clamped(sched_.limit()))};
+      const Duty hold = profile.hold_duty().clamped(sched_.limit());
+      target = PositionNm{curve != nullptr ? curve->rest_nm(hold) : model_.rest_nm(hold)};
     } else {
-      const auto built = build_move(command, at_start);
+      const auto built = build_move(command, at_start, curve);
       if (!built.ok()) return refuse_in_main(r, Reject::plan_failed, built.error());
       profile = built.value();
     }
@@ -351,10 +410,9 @@ class App {
   }
 
   // Main loop: the profile of a move command, from the state at its start.
-  Expected<Profile, PlanError> build_move(const Command& c, State at_start) const {
+  Expected<Profile, PlanError> build_move(const Command& c, State at_start, const Curve* curve) const {
     using R = Expected<Profile, PlanError>;
     const Duty limit = sched_.limit();
-    const Curve* curve = est_.curve();
     if (c.profile == MoveProfile::optimal) {
       planner::NoProbe probe;
       const auto p = plan_move(model_, curve, at_start, c.target, limit, probe);
@@ -362,7 +420,7 @@ class App {
       return p.value().profile;
     }
     // The paper's kinds: the limit toward the target, with the caller's timings.
-    const std::int64_t hold_q16 = hold_q16_of(c.target);
+    const std::int64_t hold_q16 = hold_q16_of(c.target, curve);
     if (fx::abs64(hold_q16) >= limit.q16()) return R::failure(PlanError::target_not_holdable);
     const Duty hold = Duty::from_q16(static_cast<std::int32_t>(hold_q16));
     const Duty drive = c.target.nm() >= at_start.x_nm ? limit : -limit;
@@ -377,8 +435,7 @@ class App {
   }
 
   // The hold of a target before the limit's check: the curve's, or target / gain.
-  std::int64_t hold_q16_of(PositionNm target) const {
-    const Curve* curve = est_.curve();
+  std::int64_t hold_q16_of(PositionNm target, const Curve* curve) const {
     if (curve != nullptr) return curve->hold_q16(target.nm());
     return fx::div_round(std::int64_t{target.nm()} * Duty::kOne, model_.spec().gain_nm_per_duty);
   }
@@ -414,6 +471,9 @@ class App {
 
   // Producer -> tick, producer -> main loop.
   CommandQueue<QueueSize> queue_;
+  const Curve* next_curve_ = nullptr;          // set_curve()'s, read by the tick that takes it
+  std::atomic<std::uint8_t> curve_change_{0};  // producer sets, the tick clears: one pending
+  std::atomic<const Curve*> curve_;            // the tick writes (installs), any context reads
   SpscRing<Upload, 4> uploads_;
   std::uint32_t uploads_made_ = 0;  // producer
   std::size_t seq_next_ = 0;        // tick (sequence player)

@@ -16,6 +16,10 @@
 // hook like the robust planner: the node's recorder (recorder.hpp), the boards' NullRecorder
 // (answered unsupported, no room taken), a host node's Recorder<N> fed by the tick context's
 // record_tick() from a hal::CurrentSense.
+//
+// The static curve's upload (Curve, CurveInfo; can_protocol.hpp): the node keeps two tables, 384
+// bytes: the one the App may be using, and the other, which an upload fills in place (a point at
+// a time, Curve::set_point) and App::set_curve() hands over once complete.
 #pragma once
 
 #include <array>
@@ -111,7 +115,9 @@ struct NoParamStore {
 // +-zeta_pct % of the calibration's).
 struct RobustAsk {
   ModelSpec model{};
-  // The App's static curve (AppConfig::curve: it outlives the App and never changes), or nullptr.
+  // The App's static curve (App::curve(): AppConfig::curve or a table uploaded since), or nullptr.
+  // Valid while the ask is pending (no table is installed meanwhile); a planner that reads it
+  // later, after a cancel, copies it in ask().
   // With one, a position's duty is the curve's (its hold and the planner's map onto the model's
   // line, plan_on_curve), else position / gain.
   const Curve* curve = nullptr;
@@ -443,6 +449,7 @@ class Node {
       case Cmd::get_param: return take<GetParam>(f, broadcast, [&](const GetParam& g) { get(g.param); });
       case Cmd::set_param: return take<SetParam>(f, broadcast, [&](const SetParam& s) { set(s); });
       case Cmd::save_params: return take<SaveParams>(f, broadcast, [&](const SaveParams&) { save(); });
+      case Cmd::curve: return take<CurveEntry>(f, broadcast, [&](const CurveEntry& e) { curve_point(e); });
       case Cmd::calibrate:
       case Cmd::record_read:
         // Without a recorder: unsupported, whatever the frame (no decoding: a board's image keeps
@@ -456,6 +463,7 @@ class Node {
       case Cmd::record_info:
       case Cmd::record_excitation:
       case Cmd::record_scale:
+      case Cmd::curve_info:
         // Node-to-host messages: a remote frame asks for one.
         if (f.remote) return answer_remote(static_cast<Cmd>(cmd), broadcast);
         break;
@@ -707,8 +715,15 @@ class Node {
     if (p.applies_now) apply_periods(app_.status().tick);
     send(encode(node_, ParamValue{s.param, s.value}));
   }
+  // A store that keeps the static curve too (ldm-node's and ldmd's file) is given the installed one.
   void save() {
-    const std::uint16_t code = store_.save(params_);
+    std::uint16_t code = 0;
+    if constexpr (requires(Store & s, const NodeParams& p, const Curve* c) {
+                    { s.save(p, c) } -> std::same_as<std::uint16_t>;
+                  })
+      code = store_.save(params_, app_.curve());
+    else
+      code = store_.save(params_);
     if (code != 0) return error(Cmd::save_params, Reason::save_failed, code);
     send(encode(node_, ParamValue{0, 0}));
   }
@@ -724,7 +739,61 @@ class Node {
     if constexpr (kRecords) {
       if (record) return send(record_frame(cmd));
     }
+    if (cmd == Cmd::curve_info) return send(curve_info_frame());
     send(cmd == Cmd::status ? status_frame(st) : heartbeat(st));
+  }
+
+  // ---- the static curve's upload (main loop) ----
+
+  // One point of a table, in order (as Stages): the table checked on its last point, then
+  // installed from rest; index 0 count 0 clears the table.
+  // The points go straight into the table the App does not use (both are in use only while a
+  // table handed over is pending: then busy, detail 0, and the upload does not begin).
+  void curve_point(const CurveEntry& e) {
+    CurveUpload& u = curve_upload_;
+    if (e.index == 0) {
+      if (u.count != 0) error(Cmd::curve, Reason::profile_incomplete, u.next);  // the old one
+      u.count = 0;
+      if (app_.curve_pending()) return error(Cmd::curve, Reason::busy, 0);
+      if (e.count == 0) return install_curve(nullptr);
+      u.count = e.count;
+      u.next = 0;
+      u.table = app_.curve() == &curves_[0] ? &curves_[1] : &curves_[0];
+    } else if (u.count == 0 || e.index != u.next || e.count != u.count) {
+      const std::uint16_t expected = u.count == 0 ? 0 : u.next;
+      u.count = 0;
+      return error(Cmd::curve, Reason::profile_incomplete, expected);
+    }
+    u.table->set_point(u.next, CurvePoint{Duty::from_q16(e.duty_q16), PositionNm{e.rest_nm}});
+    ++u.next;
+    if (u.next < u.count) return;
+    u.count = 0;
+    CurveError rule{};
+    std::size_t bad = 0;
+    if (!u.table->complete(u.next, rule, bad))
+      return error(Cmd::curve, Reason::out_of_range,
+                   static_cast<std::uint16_t>(kCurveRuleDetail * (static_cast<unsigned>(rule) + 1u) + bad));
+    install_curve(u.table);
+  }
+  // From rest (idle with the latest move done, or safe; no motion command or robust Move
+  // pending), the table (nullptr: none) to the App; its tick checks the rest again (a refusal
+  // there comes back as the Error busy kBusyNotAtRest).
+  void install_curve(const Curve* table) {
+    const ldm::Status st = app_.status();
+    if (st.state == AppState::fault) return error(Cmd::curve, Reason::faulted, 0);
+    const bool rest = (st.state == AppState::holding && st.move_done) || st.state == AppState::idle;
+    if (!rest || motion_unseen(st) || robust_unseen(st))
+      return error(Cmd::curve, Reason::busy, kBusyNotAtRest);
+    const Reject r = app_.set_curve(table, static_cast<std::uint8_t>(Cmd::curve));
+    if (r != Reject::none) error(Cmd::curve, reason_of(r, PlanError{}), 0);
+  }
+  CanFrame curve_info_frame() const {
+    CurveInfo info;
+    info.pending = app_.curve_pending();  // first: once not pending, curve() is what was installed
+    const Curve* c = app_.curve();
+    info.count = static_cast<std::uint8_t>(c != nullptr ? c->size() : 0);
+    info.checksum = curve_checksum(c);
+    return encode(node_, info);
   }
 
   // ---- the calibration recording (main loop) ----
@@ -866,13 +935,16 @@ class Node {
       case Reject::plan_failed:
         return e == PlanError::target_not_holdable ? Reason::not_holdable : Reason::plan_failed;
       case Reject::invalid: return Reason::profile_incomplete;
+      case Reject::not_at_rest: return Reason::busy;
     }
     return Reason::plan_failed;
   }
   void report(const Refusal& r) {
     if (kRecords && r.tag == static_cast<std::uint8_t>(Cmd::calibrate)) withdraw_run();  // never plays
     error(r.tag, reason_of(r.reason, r.plan_error),
-          r.reason == Reject::plan_failed ? static_cast<std::uint16_t>(r.plan_error) : std::uint16_t{0});
+          r.reason == Reject::plan_failed   ? static_cast<std::uint16_t>(r.plan_error)
+          : r.reason == Reject::not_at_rest ? kBusyNotAtRest
+                                            : std::uint16_t{0});
   }
 
   void watch_bus(hal::CanBusState s) {
@@ -912,6 +984,11 @@ class Node {
 
   struct Upload {
     Profile profile{};
+    std::uint8_t count = 0;  // 0: none in progress
+    std::uint8_t next = 0;
+  };
+  struct CurveUpload {
+    Curve* table = nullptr;  // the one of curves_ being filled
     std::uint8_t count = 0;  // 0: none in progress
     std::uint8_t next = 0;
   };
@@ -966,6 +1043,8 @@ class Node {
   CanFrame heartbeat_{}, status_{};
   bool heartbeat_waiting_ = false, status_waiting_ = false;
   Upload upload_{};
+  CurveUpload curve_upload_{};
+  std::array<Curve, 2> curves_{};  // the uploaded tables: the App uses at most one of them
   [[no_unique_address]] Robust robust_{};
   [[no_unique_address]] std::conditional_t<Robust::kSupported, RobustProgress, NoRobustProgress>
       robust_state_{};

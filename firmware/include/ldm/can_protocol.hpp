@@ -13,6 +13,7 @@
 #include <span>
 #include <utility>
 
+#include "ldm/curve.hpp"
 #include "ldm/expected.hpp"
 #include "ldm/fixed.hpp"
 #include "ldm/hal/can.hpp"
@@ -46,6 +47,9 @@ enum class Cmd : std::uint8_t {
   record_info = 0x11,        // node -> host, once per remote frame: the recording's state and count
   record_excitation = 0x12,  // node -> host, once per remote frame: the excitation played
   record_scale = 0x13,       // node -> host, once per remote frame: the current sense's scale
+  // The static curve (curve.hpp), uploaded point by point:
+  curve = 0x14,       // host -> node: one point of the table, index 0..count-1 in order
+  curve_info = 0x15,  // node -> host, once per remote frame: the table installed (count, checksum)
 };
 
 constexpr std::uint16_t frame_id(std::uint8_t node, Cmd c) {
@@ -64,8 +68,8 @@ enum class Reason : std::uint8_t {
   busy = 5,                // the command queue was full
   faulted = 6,             // a move while the fault latch is set: clear it first
   plan_failed = 7,         // detail: the planner's PlanError
-  profile_incomplete = 8,  // a stage out of sequence, or a new upload over an unfinished one
-                           // (detail: the index expected); nothing of it plays
+  profile_incomplete = 8,  // a stage (or a curve point) out of sequence, or a new upload over an
+                           // unfinished one (detail: the index expected); nothing of it is used
   unknown_param = 9,       // detail: the parameter number
   save_failed = 10,        // the parameters could not be stored (detail: the store's code)
   not_broadcast = 11,      // a command nodes do not take from the broadcast id
@@ -259,7 +263,49 @@ enum class RecordState : std::uint8_t {
 };
 
 // The table. Order is by command number; message_of(cmd) finds one.
-inline constexpr std::array<Message, 19> kMessages{{
+// The static curve's upload (Curve, CurveInfo). Curve frames carry the points of a table in order,
+// index 0..count-1 (count 2..16), as Stages frames carry a profile's stages; Curve index 0 count 0
+// clears the table (back to the model's linear gain). On the last point the node checks the table
+// (make_curve, curve.hpp) and, from rest (idle with the latest move done, or safe; no motion
+// command pending), installs it in place of the one before (the start-up table too). Refusals
+// besides the codec's: profile_incomplete (a point out of sequence, detail the index expected),
+// out_of_range detail kCurveRuleDetail x (CurveError + 1) + the point that broke the rule (a table
+// make_curve refuses), faulted, busy kBusyNotAtRest (not at rest) or 0 (a change not yet taken by
+// the tick). CurveInfo (a remote frame) reports the table installed: its count (0: none, the
+// linear gain) and curve_checksum() of its points.
+inline constexpr std::int64_t kMaxCurvePoints = static_cast<std::int64_t>(Curve::kMaxPoints);
+inline constexpr std::uint16_t kCurveRuleDetail = 256;
+inline constexpr std::int64_t kMaxCurveRestNm = (std::int64_t{1} << 30) - 1;
+
+// CurveInfo.checksum: CRC-16/CCITT-FALSE (polynomial 0x1021, initial 0xFFFF, no reflection, no
+// final xor) over the points in order, each its duty_q16 then its rest_nm as 4 bytes
+// little-endian (two's complement). No points: 0xFFFF.
+constexpr std::uint16_t crc16_ccitt(std::uint16_t crc, std::uint8_t byte) {
+  std::uint32_t c = crc ^ (std::uint32_t{byte} << 8u);  // (bits above 15 never reach below)
+  for (unsigned k = 0; k < 8; ++k) c = (c & 0x8000u) != 0 ? (c << 1u) ^ 0x1021u : c << 1u;
+  return static_cast<std::uint16_t>(c);
+}
+constexpr std::uint16_t curve_checksum_add(std::uint16_t crc, const CurvePoint& p) {
+  const std::uint32_t words[2] = {static_cast<std::uint32_t>(p.duty.q16()),
+                                  static_cast<std::uint32_t>(p.rest.nm())};
+  for (const std::uint32_t w : words)
+    for (unsigned b = 0; b < 4; ++b) crc = crc16_ccitt(crc, static_cast<std::uint8_t>(w >> (8 * b)));
+  return crc;
+}
+constexpr std::uint16_t curve_checksum(std::span<const CurvePoint> points) {
+  std::uint16_t crc = 0xFFFF;
+  for (const CurvePoint& p : points) crc = curve_checksum_add(crc, p);
+  return crc;
+}
+// The checksum of an installed table (nullptr: none, 0xFFFF).
+constexpr std::uint16_t curve_checksum(const Curve* c) {
+  std::uint16_t crc = 0xFFFF;
+  if (c != nullptr)
+    for (std::size_t i = 0; i < c->size(); ++i) crc = curve_checksum_add(crc, c->point(i));
+  return crc;
+}
+
+inline constexpr std::array<Message, 21> kMessages{{
     {"Heartbeat",
      Cmd::heartbeat,
      Sender::node,
@@ -470,6 +516,31 @@ inline constexpr std::array<Message, 19> kMessages{{
        {"zero_code", 8, 16, false, 0, detail::umax(16), ""},
        {"span_ma", 24, 32, false, 1, detail::smax(32), "mA"}}},
      "The current sense's scale: current = (code - zero_code) x span_ma / 2^adc_bits mA"},
+    {"Curve",
+     Cmd::curve,
+     Sender::host,
+     8,
+     false,
+     false,
+     4,
+     {{{"index", 0, 4, false, 0, kMaxCurvePoints - 1, ""},
+       {"count", 4, 5, false, 0, kMaxCurvePoints, ""},
+       {"duty_q16", 9, 18, true, -65'536, 65'536, "1/65536"},
+       {"rest_nm", 27, 31, true, -kMaxCurveRestNm, kMaxCurveRestNm, "nm"}}},
+     "One point of the static curve, index 0..count-1 in order (count 2..16): the rest position held by "
+     "duty_q16; installed from rest once complete; index 0 count 0 clears the table (the linear gain)"},
+    {"CurveInfo",
+     Cmd::curve_info,
+     Sender::node,
+     4,
+     false,
+     true,
+     3,
+     {{{"count", 0, 8, false, 0, kMaxCurvePoints, ""},
+       {"checksum", 8, 16, false, 0, detail::umax(16), ""},
+       {"pending", 24, 1, false, 0, 1, ""}}},
+     "The static curve installed: its points (0: none, the model's linear gain), the CRC-16 of them, and "
+     "whether an upload's table is still being taken"},
 }};
 
 constexpr const Message* message_of(std::uint8_t cmd) {
@@ -716,6 +787,29 @@ struct RecordScale {
   static constexpr RecordScale from_values(const Values& v) {
     return {static_cast<std::uint8_t>(v[0]), static_cast<std::uint16_t>(v[1]),
             static_cast<std::uint32_t>(v[2])};
+  }
+};
+
+struct CurveEntry {  // the Curve message (ldm::Curve is the table it fills)
+  static constexpr Cmd kCmd = Cmd::curve;
+  std::uint8_t index = 0;
+  std::uint8_t count = 2;
+  std::int32_t duty_q16 = 0;
+  std::int32_t rest_nm = 0;
+  constexpr Values to_values() const { return {index, count, duty_q16, rest_nm}; }
+  static constexpr CurveEntry from_values(const Values& v) {
+    return {static_cast<std::uint8_t>(v[0]), static_cast<std::uint8_t>(v[1]), static_cast<std::int32_t>(v[2]),
+            static_cast<std::int32_t>(v[3])};
+  }
+};
+struct CurveInfo {
+  static constexpr Cmd kCmd = Cmd::curve_info;
+  std::uint8_t count = 0;
+  std::uint16_t checksum = 0xFFFF;
+  bool pending = false;
+  constexpr Values to_values() const { return {count, checksum, pending ? 1 : 0}; }
+  static constexpr CurveInfo from_values(const Values& v) {
+    return {static_cast<std::uint8_t>(v[0]), static_cast<std::uint16_t>(v[1]), v[2] != 0};
   }
 };
 

@@ -18,6 +18,7 @@ enum class CommandKind : std::uint8_t {
   play,         // play an uploaded staged profile as given
   estop,        // bridge off at once, latched until clear_fault
   clear_fault,  // leave the fault state (a no-op when there is no fault)
+  curve,        // install the static curve App::set_curve() was given (from rest only)
 };
 
 // The profile a move plays: the time-optimal one, or one of the paper's kinds with the timings
@@ -41,6 +42,7 @@ enum class Reject : std::uint8_t {
   in_fault,     // a move while the fault latch is set
   plan_failed,  // the planner could not plan it (the PlanError says why)
   invalid,      // a malformed command (an empty profile, a timing of a kind that takes none)
+  not_at_rest,  // a curve change while a move plays or one is pending (App::set_curve)
 };
 
 constexpr const char* to_string(Reject r) {
@@ -50,6 +52,7 @@ constexpr const char* to_string(Reject r) {
     case Reject::in_fault: return "in fault: clear it first";
     case Reject::plan_failed: return "plan failed";
     case Reject::invalid: return "invalid command";
+    case Reject::not_at_rest: return "not at rest";
   }
   return "unknown";
 }

@@ -27,7 +27,8 @@
 //
 // Memory: 192 bytes (the points and each segment's gain, for a forward lookup without a
 // division in the tick interrupt). The App holds a pointer to it (4 bytes): a board keeps its
-// table constexpr in flash, a host wherever it likes.
+// table constexpr in flash, a host wherever it likes, the CAN node the tables uploaded to it
+// (built in place: set_point(), complete()), handed over with App::set_curve().
 #pragma once
 
 #include <array>
@@ -132,7 +133,17 @@ class Curve {
     return fx::div_round(gain * du * (std::int64_t{1} << kFineBits), dx);   // < 2^60 / dx
   }
 
-  friend constexpr Expected<Curve, CurveError> make_curve(std::span<const CurvePoint> points);
+  // Building a table in place, a point at a time (an upload over CAN: no second copy of the
+  // points). set_point(i, p) for i = 0..n-1 makes the table invalid (size 0) until complete(n)
+  // has checked points 0..n-1 as make_curve does and made it whole; nothing may use the table in
+  // between. complete() returns false, the rule in `error` and the point that broke it in
+  // `bad_point` (as make_curve), leaving the table invalid.
+  constexpr void set_point(std::size_t i, CurvePoint p) {
+    count_ = 0;
+    duty_q16_[i] = p.duty.q16();
+    rest_nm_[i] = p.rest.nm();
+  }
+  constexpr bool complete(std::size_t n, CurveError& error, std::size_t& bad_point);
 
  private:
   constexpr std::size_t segment_of(const std::array<std::int32_t, kMaxPoints>& v, std::int32_t key) const {
@@ -159,40 +170,60 @@ class Curve {
 
 // Checks the points against the ranges above (in order: the count, then point by point its duty,
 // its rest, the order against the one before and the segment's slope, then the reach of the
-// extended ends) and builds the table.
-constexpr Expected<Curve, CurveError> make_curve(std::span<const CurvePoint> points) {
-  using R = Expected<Curve, CurveError>;
-  if (points.size() < 2) return R::failure(CurveError::too_few_points);
-  if (points.size() > Curve::kMaxPoints) return R::failure(CurveError::too_many_points);
+// extended ends) and completes the table.
+constexpr bool Curve::complete(std::size_t n, CurveError& error, std::size_t& bad_point) {
   constexpr std::int32_t kPositionLimit = 1 << 30;
-  Curve c;
-  for (std::size_t i = 0; i < points.size(); ++i) {
-    const std::int32_t u = points[i].duty.q16();
-    const std::int32_t x = points[i].rest.nm();
-    if (u < -Duty::kOne || u > Duty::kOne) return R::failure(CurveError::duty_out_of_range);
-    if (x <= -kPositionLimit || x >= kPositionLimit) return R::failure(CurveError::position_out_of_range);
+  count_ = 0;
+  bad_point = 0;
+  const auto fail = [&](CurveError e) {
+    error = e;
+    return false;
+  };
+  if (n < 2) return fail(CurveError::too_few_points);
+  if (n > kMaxPoints) return fail(CurveError::too_many_points);
+  for (std::size_t i = 0; i < n; ++i) {
+    bad_point = i;
+    const std::int32_t u = duty_q16_[i];
+    const std::int32_t x = rest_nm_[i];
+    if (u < -Duty::kOne || u > Duty::kOne) return fail(CurveError::duty_out_of_range);
+    if (x <= -kPositionLimit || x >= kPositionLimit) return fail(CurveError::position_out_of_range);
     if (i > 0) {
-      if (u <= c.duty_q16_[i - 1]) return R::failure(CurveError::duties_not_increasing);
-      if (x <= c.rest_nm_[i - 1]) return R::failure(CurveError::positions_not_increasing);
-      const std::int64_t dx = std::int64_t{x} - c.rest_nm_[i - 1];   // < 2^31
-      const std::int64_t du = std::int64_t{u} - c.duty_q16_[i - 1];  // <= 2^17
-      const std::int64_t g = fx::div_round(dx * Duty::kOne, du);     // < 2^47
-      if (g < 1000 || g > (std::int64_t{1} << 29)) return R::failure(CurveError::slope_out_of_range);
-      c.gain_[i - 1] = static_cast<std::int32_t>(g);
+      if (u <= duty_q16_[i - 1]) return fail(CurveError::duties_not_increasing);
+      if (x <= rest_nm_[i - 1]) return fail(CurveError::positions_not_increasing);
+      const std::int64_t dx = std::int64_t{x} - rest_nm_[i - 1];   // < 2^31
+      const std::int64_t du = std::int64_t{u} - duty_q16_[i - 1];  // <= 2^17
+      const std::int64_t g = fx::div_round(dx * Duty::kOne, du);   // < 2^47
+      if (g < 1000 || g > (std::int64_t{1} << 29)) return fail(CurveError::slope_out_of_range);
+      gain_[i - 1] = static_cast<std::int32_t>(g);
     }
-    c.duty_q16_[i] = u;
-    c.rest_nm_[i] = x;
   }
-  c.count_ = static_cast<std::uint8_t>(points.size());
+  bad_point = 0;
   // The extended ends, as rest_nm computes them (in 64 bits here: they may be out of range).
-  const std::size_t last = points.size() - 2;
-  const std::int64_t low = c.rest_nm_[0] + curve_detail::round_shift<16>(
-                                               (std::int64_t{-Duty::kOne} - c.duty_q16_[0]) * c.gain_[0]);
-  const std::int64_t high =
-      c.rest_nm_[last] +
-      curve_detail::round_shift<16>((std::int64_t{Duty::kOne} - c.duty_q16_[last]) * c.gain_[last]);
-  if (low <= -kPositionLimit || high >= kPositionLimit) return R::failure(CurveError::reach_out_of_range);
+  const std::size_t last = n - 2;
+  const std::int64_t low =
+      rest_nm_[0] + curve_detail::round_shift<16>((std::int64_t{-Duty::kOne} - duty_q16_[0]) * gain_[0]);
+  const std::int64_t high = rest_nm_[last] + curve_detail::round_shift<16>(
+                                                 (std::int64_t{Duty::kOne} - duty_q16_[last]) * gain_[last]);
+  if (low <= -kPositionLimit || high >= kPositionLimit) return fail(CurveError::reach_out_of_range);
+  count_ = static_cast<std::uint8_t>(n);
+  return true;
+}
+
+// The same from a list of points: the table, or the rule broken (and in `bad_point` the point
+// that broke it: the later point of a segment; 0 for the count and the reach).
+constexpr Expected<Curve, CurveError> make_curve(std::span<const CurvePoint> points, std::size_t& bad_point) {
+  using R = Expected<Curve, CurveError>;
+  bad_point = 0;
+  if (points.size() > Curve::kMaxPoints) return R::failure(CurveError::too_many_points);
+  Curve c;
+  for (std::size_t i = 0; i < points.size(); ++i) c.set_point(i, points[i]);
+  CurveError error{};
+  if (!c.complete(points.size(), error, bad_point)) return R::failure(error);
   return c;
+}
+constexpr Expected<Curve, CurveError> make_curve(std::span<const CurvePoint> points) {
+  std::size_t bad_point = 0;
+  return make_curve(points, bad_point);
 }
 
 }  // namespace ldm

@@ -21,16 +21,30 @@ class Estimator {
   constexpr void advance(Duty applied) {
     if (applied != duty_) {  // the rest position changes only with the stage
       duty_ = applied;
-      rest_nm_ = curve_ != nullptr ? curve_->rest_nm(applied) : model_->rest_nm(applied);
+      rest_nm_ = rest_of(applied);
     }
     state_ = model_->step(state_, rest_nm_, 0);
   }
   constexpr State state() const { return state_; }
   constexpr void reset(State s) { state_ = s; }
-  // The curve the rests come from (nullptr: the model's gain); constant after construction.
+  // The curve the rests come from (nullptr: the model's gain).
   constexpr const Curve* curve() const { return curve_; }
+  // Takes the rests from `c` (nullptr: the model's gain) from now on. The duty held (the last
+  // one advanced with) keeps its place relative to its rest: the position moves by the change of
+  // that duty's rest, the velocity stays, so at rest held by d the estimate becomes c's rest of d.
+  // |new rest| < 2^30 + 2 and the deviation from rest is a motion's, so the sum fits.
+  constexpr void set_curve(const Curve* c) {
+    const std::int32_t old_rest = rest_nm_;
+    curve_ = c;
+    rest_nm_ = rest_of(duty_);
+    state_.x_nm = static_cast<std::int32_t>(std::int64_t{state_.x_nm} - old_rest + rest_nm_);
+  }
 
  private:
+  constexpr std::int32_t rest_of(Duty d) const {
+    return curve_ != nullptr ? curve_->rest_nm(d) : model_->rest_nm(d);
+  }
+
   const Model* model_;
   const Curve* curve_;
   State state_;

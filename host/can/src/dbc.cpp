@@ -184,7 +184,7 @@ std::string make_dbc() {
                   "(firmware/include/ldm/can_protocol.hpp): do not edit. Classic CAN, 11-bit ids "
                   "node << 5 | command: the ids here are node 1's, node n adds (n - 1) << 5 to each id; node "
                   "0 is the broadcast. Little-endian integer signals. Heartbeat, Status, RecordInfo, "
-                  "RecordExcitation and RecordScale also answer a remote frame with their id.")
+                  "RecordExcitation, RecordScale and CurveInfo also answer a remote frame with their id.")
     << ";\n";
   for (const Message& m : kMessages)
     o << "CM_ BO_ " << id_of(m) << " " << quoted("a message comment", message_comment(m)) << ";\n";

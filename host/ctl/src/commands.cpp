@@ -318,6 +318,93 @@ int param(const Request& rq, Link& link) {
   }
 }
 
+std::string hex16(std::uint16_t v) {
+  char text[8];
+  std::snprintf(text, sizeof text, "0x%04X", v);
+  return text;
+}
+
+// curve: the table's Curve frames (or the clear), the marker (a GetParam: its answer says the node
+// has them all), kFresh for a refusal from the node's tick, then CurveInfo remote frames until one
+// is not pending: its count and checksum must be the table's.
+int curve(const Request& rq, Link& link) {
+  const std::uint8_t n = rq.node;
+  const auto count = static_cast<std::uint8_t>(rq.curve.size());
+  const std::uint16_t want = can::curve_checksum(std::span<const CurvePoint>(rq.curve));
+  const std::string what = count == 0 ? "curve clear" : "curve of " + std::to_string(count) + " points";
+  json j = {{"node", n}, {"command", "curve"}};
+  const auto deadline = after(rq.timeout_s);
+  if (count == 0) {
+    link.send(can::encode(n, can::CurveEntry{0, 0, 0, 0}), deadline);
+  } else {
+    for (std::uint8_t i = 0; i < count; ++i)
+      link.send(can::encode(n, can::CurveEntry{i, count, rq.curve[i].duty.q16(), rq.curve[i].rest.nm()}),
+                deadline);
+  }
+  const auto tick_us = static_cast<std::uint16_t>(can::Param::tick_us);
+  link.send(can::encode(n, can::GetParam{tick_us}), deadline);
+  const std::vector<std::uint8_t> commands{static_cast<std::uint8_t>(can::Cmd::curve)};
+  hal::CanFrame ask;
+  ask.id = can::frame_id(n, can::Cmd::curve_info);
+  ask.remote = true;
+  ask.len = can::message_of(can::Cmd::curve_info).len;
+  std::optional<Clock::time_point> taken_at;  // when the marker's answer came
+  std::optional<Clock::time_point> asked_at;
+  for (;;) {
+    const auto now = Clock::now();
+    if (taken_at && now - *taken_at >= kFresh && (!asked_at || now - *asked_at >= kFresh)) {
+      link.send(ask, deadline);
+      asked_at = now;
+    }
+    hal::CanFrame f;
+    if (!link.receive(f, std::min(deadline, now + kFresh))) {
+      if (interrupted()) return failure(rq, "interrupted", j);
+      if (Clock::now() < deadline) continue;
+      return failure(rq,
+                     node_text(n) + ": no " + (taken_at ? "CurveInfo" : "answer") + " within " +
+                         seconds_text(rq.timeout_s) + " after the " + what +
+                         (taken_at ? " (the node does not know the Curve message: older firmware?)"
+                                   : " (is the node on the bus, with this node number?)"),
+                     j);
+    }
+    if (const auto e = refusal(f, n, commands)) return refused(rq, f, *e);
+    if (!taken_at && is(f, n, can::Cmd::param_value)) {
+      const auto d = can::decode<can::ParamValue>(f);
+      if (d.ok() && d.msg.param == tick_us) taken_at = Clock::now();
+      continue;
+    }
+    if (!asked_at || !is(f, n, can::Cmd::curve_info)) continue;
+    const auto d = can::decode<can::CurveInfo>(f);
+    if (!d.ok() || d.msg.pending) continue;  // pending: asked again after kFresh
+    j["count"] = d.msg.count;
+    j["checksum"] = d.msg.checksum;
+    if (d.msg.count != count || d.msg.checksum != want)
+      return failure(rq,
+                     node_text(n) + ": the node's curve is not the one sent (it has " +
+                         std::to_string(d.msg.count) + " points, checksum " + hex16(d.msg.checksum) +
+                         "; sent " + std::to_string(count) + ", " + hex16(want) + ")",
+                     j);
+    j["ok"] = true;
+    if (count == 0) {
+      print(rq, node_text(n) + " curve cleared: the model's linear gain", j);
+      return 0;
+    }
+    std::string text = node_text(n) + " curve installed: " + std::to_string(count) + " points, checksum " +
+                       hex16(want) + ":";
+    json points = json::array();
+    for (const CurvePoint& p : rq.curve) {
+      const double pct = static_cast<double>(p.duty.q16()) * 100.0 / Duty::kOne;
+      const double mm = static_cast<double>(p.rest.nm()) * 1e-6;
+      text += " " + fixed(pct, 3) + ":" + fixed(mm, 6);
+      points.push_back(
+          {{"duty_q16", p.duty.q16()}, {"rest_nm", p.rest.nm()}, {"duty_pct", pct}, {"rest_mm", mm}});
+    }
+    j["points"] = points;
+    print(rq, text, j);
+    return 0;
+  }
+}
+
 // status: a remote Status frame, its answer, then the node's next heartbeat.
 int status(const Request& rq, Link& link) {
   const std::uint8_t n = rq.node;
@@ -431,6 +518,7 @@ int run(const Request& rq, Bus& bus) {
       case Op::monitor: return monitor(rq, link);
       case Op::scan: return scan(rq, link);
       case Op::calibrate: return calibrate(rq, link);
+      case Op::curve: return curve(rq, link);
     }
   } catch (const BusFailure& e) {
     return failure(rq, e.what());

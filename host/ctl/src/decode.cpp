@@ -153,6 +153,14 @@ std::string reason_text(const can::Error& e) {
       if (m != nullptr && e.detail < m->signal_count)
         return name + " (" + m->name + "." + m->signals[e.detail].name + " is outside its range" +
                node_range_text(m->cmd, e.detail) + ")";
+      if (m != nullptr && m->cmd == can::Cmd::curve && e.detail >= can::kCurveRuleDetail) {
+        const unsigned rule = e.detail / can::kCurveRuleDetail - 1u;
+        const unsigned point = e.detail % can::kCurveRuleDetail;
+        const std::string broken = rule <= static_cast<unsigned>(CurveError::reach_out_of_range)
+                                       ? std::string(to_string(static_cast<CurveError>(rule)))
+                                       : "rule " + std::to_string(rule);
+        return name + " (the table: " + broken + "; at point " + std::to_string(point + 1) + ")";
+      }
       if (m != nullptr && m->cmd == can::Cmd::move && e.detail >= 256 && e.detail < 259)
         return name + " (t" + std::to_string(e.detail - 255) +
                " of the node's last PaperTimes is under one tick: give --t1-ms.. with the move)";
@@ -165,6 +173,10 @@ std::string reason_text(const can::Error& e) {
                " (the robust profile plans from rest: wait until the node's move is done, move --wait)";
       if (m != nullptr && m->cmd == can::Cmd::calibrate && e.detail == can::kBusyNotAtRest)
         return name + " (the calibration starts from rest: wait until the node's move is done, move --wait)";
+      if (m != nullptr && m->cmd == can::Cmd::curve && e.detail == can::kBusyNotAtRest)
+        return name + " (a curve is taken at rest only: wait until the node's move is done, move --wait)";
+      if (m != nullptr && m->cmd == can::Cmd::curve)
+        return name + " (the node is still taking the table before: try again)";
       if (m != nullptr && m->cmd == can::Cmd::calibrate && e.detail == can::kBusyRecording)
         return name + " (a recording is armed or in progress: wait until it is done)";
       return name + " (the node's command queue was full: try again)";
@@ -179,6 +191,9 @@ std::string reason_text(const can::Error& e) {
                   : "error " + detail) +
              ")";
     case Reason::profile_incomplete:
+      if (m != nullptr && m->cmd == can::Cmd::curve)
+        return name + " (a curve point out of sequence: the node expected point " + detail +
+               "; nothing of the table is used)";
       return name +
              " (a stage out of sequence, or a new upload over an unfinished one: the node expected stage " +
              detail + "; nothing of it plays)";

@@ -13,6 +13,7 @@
 #include "ldm/hal/linux/slcan_serial.hpp"
 #include "ldm/hal/slcan.hpp"
 #include "ldm/host/text.hpp"
+#include "ldm/sim/runner.hpp"
 
 #ifndef LDM_VERSION
 #define LDM_VERSION "unknown"
@@ -86,6 +87,8 @@ struct Flags {
   std::string scan_timeout_ms = "500";
   std::string duty_pct, doublet_ms = "20", record_ms = "400", csv, supply_v;
   bool no_upload = false, no_save = false;
+  std::string curve_table;
+  bool curve_clear = false;
   CLI::Option *duty_opt = nullptr, *csv_opt = nullptr, *supply_opt = nullptr;
   CLI::Option *interface_opt = nullptr, *serial_opt = nullptr, *socket_opt = nullptr, *baud_opt = nullptr,
               *bitrate_opt = nullptr, *node_opt = nullptr, *timeout_opt = nullptr, *profile_opt = nullptr,
@@ -193,6 +196,21 @@ void build_stages(const Flags& f, Request& r) {
     s.duration_us = static_cast<std::uint32_t>(us);
     r.stages.push_back(s);
   }
+}
+
+// The table as ldm-sim's --curve takes it (sim::parse_curve), rounded as the firmware holds it
+// (sim::curve_for: Q16 duties, whole nm), every rule checked before anything is sent.
+void build_curve(const Flags& f, Request& r) {
+  const bool table = !f.curve_table.empty();
+  if (table == f.curve_clear)
+    fail(table ? "curve: give the table or --clear, not both"
+               : "curve: give the table \"D1:MM1,D2:MM2,...\" (duty %: rest mm), or --clear");
+  if (f.curve_clear) return;
+  std::vector<sim::CurvePointSpec> points;
+  if (std::string bad = sim::parse_curve(f.curve_table, "curve", points); !bad.empty()) fail(bad);
+  Curve c;
+  if (std::string bad = sim::curve_for(points, c); !bad.empty()) fail("curve: " + bad);
+  for (std::size_t i = 0; i < c.size(); ++i) r.curve.push_back(c.point(i));
 }
 
 void build_calibrate(const Flags& f, Request& r) {
@@ -374,6 +392,15 @@ Each stage is a signed duty in % (0.01 % steps, within the node's duty limit) an
 ms (us steps, at least one tick of the node); the last stage holds and needs no duration. At most
 8 stages; nothing plays until the node has them all. Example: ldmctl stages 60:2 -60:1 7.5)";
 
+constexpr const char* kCurveFooter = R"(
+The drive's static curve (README, calibration item 1): 2..16 points DUTY_PCT:REST_MM, duties and
+rests strictly increasing, the syntax of ldm-sim's --curve (duties rounded to Q16, rests to nm).
+From rest (the node idle with its move done, or safe), the node checks the table and uses it for
+every later move in place of its linear gain; ldmctl confirms it with a CurveInfo remote frame
+(the count and the CRC-16 of the points) and prints what was installed. --clear: back to the
+model's linear gain. ldm-node and ldmd keep it with save; a board forgets it at a reset.
+Example: ldmctl --socket /tmp/node1.sock curve "-40:-12.1,-10:-2.9,0:0,20:5.6,40:10.2")";
+
 constexpr const char* kMonitorFooter = R"(
 Every frame decoded by the protocol's table: "node 1 Heartbeat state=moving fault=none move_done=0
 seq=17"; an id whose command the table does not know as candump shows it (hex id, [length], data
@@ -432,6 +459,7 @@ const char* op_name(Op op) {
     case Op::monitor: return "monitor";
     case Op::scan: return "scan";
     case Op::calibrate: return "calibrate";
+    case Op::curve: return "curve";
   }
   return "?";
 }
@@ -534,6 +562,11 @@ Parsed parse(int argc, const char* const* argv) {
           ->type_name("V");
   calibrate->add_flag("--no-upload", f.no_upload, "identify, but set no parameter");
   calibrate->add_flag("--no-save", f.no_save, "set the parameters, but do not save them");
+  CLI::App* curve =
+      app.add_subcommand("curve", "Upload the static curve DUTY_PCT:REST_MM,... (or --clear it)");
+  curve->add_option("TABLE", f.curve_table, "\"D1:MM1,D2:MM2,...\": duty % and rest mm, 2..16 points");
+  curve->add_flag("--clear", f.curve_clear, "remove the table: the model's linear gain again");
+  curve->footer(kCurveFooter);
   app.require_subcommand(1);
   calibrate->footer(kCalibrateFooter);
   move->footer(kMoveFooter);
@@ -574,7 +607,8 @@ Parsed parse(int argc, const char* const* argv) {
   const std::pair<CLI::App*, Op> ops[] = {
       {move, Op::move},     {stages, Op::stages},   {stop, Op::stop}, {estop, Op::estop},
       {clear, Op::clear},   {get, Op::get},         {set, Op::set},   {save, Op::save},
-      {status, Op::status}, {monitor, Op::monitor}, {scan, Op::scan}, {calibrate, Op::calibrate}};
+      {status, Op::status}, {monitor, Op::monitor}, {scan, Op::scan}, {calibrate, Op::calibrate},
+      {curve, Op::curve}};
   for (const auto& [sub, op] : ops)
     if (sub->parsed()) r.op = op;
   try {
@@ -583,6 +617,7 @@ Parsed parse(int argc, const char* const* argv) {
       case Op::move: build_move(f, r); break;
       case Op::stages: build_stages(f, r); break;
       case Op::calibrate: build_calibrate(f, r); break;
+      case Op::curve: build_curve(f, r); break;
       case Op::get: build_param("get", f.param, r); break;
       case Op::set:
         build_param("set", f.param, r);

@@ -13,7 +13,7 @@
 
 namespace ldm::ctl {
 
-enum class Op { move, stages, stop, estop, clear, get, set, save, status, monitor, scan, calibrate };
+enum class Op { move, stages, stop, estop, clear, get, set, save, status, monitor, scan, calibrate, curve };
 
 const char* op_name(Op op);
 
@@ -56,6 +56,8 @@ struct Request {
   std::optional<double> supply_v;
   bool upload = true;  // set omega_urad_s and zeta_ppm to the fit's
   bool save = true;    // then SaveParams
+  // curve: the table's points as the firmware holds them (Q16 duty, nm; empty: clear the table)
+  std::vector<CurvePoint> curve;
 };
 
 struct Parsed {

@@ -136,6 +136,7 @@ struct Params {
   can::NodeParams p;
   std::string calibration_from;
   bool file_found = false;
+  std::optional<Curve> saved_curve;  // the static curve SaveParams stored in [params] file
 };
 
 int bad_input(const std::string& message) {
@@ -174,7 +175,8 @@ std::optional<int> make_params(const ldmd::DaemonConfig& c, node::ParamFile& sto
     p.gain_nm_per_duty = derived.gain_nm_per_duty;
   }
   node::ParamsGiven given;
-  if (auto bad = store.load(p, given, out.file_found)) return bad_input("[params] file " + *bad);
+  if (auto bad = store.load(p, given, out.file_found, &out.saved_curve))
+    return bad_input("[params] file " + *bad);
   if (given.has(can::Param::omega_urad_s) || given.has(can::Param::zeta_ppm) ||
       given.has(can::Param::gain_nm_per_duty))
     out.calibration_from = store.path() + " (saved over the configuration's)";
@@ -301,6 +303,8 @@ int run(const Options& o) {
   node::ParamFile store{c.params_file, stderr, "ldmd"};
   Params params;
   if (auto status = make_params(c, store, params)) return *status;
+  // A saved curve takes precedence over [model] curve, as the saved parameters over the config's.
+  if (params.saved_curve) c.model.curve = params.saved_curve;
   const can::NodeParams& p = params.p;
   const auto model = node::model_for(p);
   if (!model.ok()) return bad_input(node::model_error_text(p, model.error()));

@@ -116,7 +116,8 @@ struct Setup {
   can::NodeParams params;
   bool calibration_derived = false;  // any of omega/zeta/gain from the plant, not the file
   bool params_found = false;
-  std::optional<Curve> curve;  // --curve
+  std::optional<Curve> curve;  // the saved one (--params), else --curve
+  bool curve_saved = false;    // from the --params file
 };
 
 int bad_input(const std::string& message) {
@@ -137,7 +138,8 @@ std::optional<int> prepare(const node::Options& o, node::ParamFile& store, Setup
 
   can::NodeParams& p = s.params;
   node::ParamsGiven given;
-  if (auto bad = store.load(p, given, s.params_found)) return bad_input("--params " + *bad);
+  std::optional<Curve> saved_curve;
+  if (auto bad = store.load(p, given, s.params_found, &saved_curve)) return bad_input("--params " + *bad);
   if (o.tick_us)
     p.tick_us = static_cast<std::int32_t>(*o.tick_us);
   else if (!given.has(can::Param::tick_us))
@@ -173,6 +175,10 @@ std::optional<int> prepare(const node::Options& o, node::ParamFile& store, Setup
     if (std::string bad = sim::curve_for(o.curve, table); !bad.empty()) return bad_input("--curve: " + bad);
     s.curve = table;
   }
+  if (saved_curve) {  // saved with SaveParams: over --curve, as the saved parameters are
+    s.curve = saved_curve;
+    s.curve_saved = true;
+  }
   return std::nullopt;
 }
 
@@ -193,7 +199,8 @@ void print_start(const node::Options& o, const Setup& s, bool full_model, const 
   if (s.curve) {
     const Curve& c = *s.curve;
     const CurvePoint lo = c.point(0), hi = c.point(c.size() - 1);
-    std::printf("  static curve (--curve): %zu points, %.4g..%.4g %% duty, rests %.4g..%.4g mm\n", c.size(),
+    std::printf("  static curve (%s): %zu points, %.4g..%.4g %% duty, rests %.4g..%.4g mm\n",
+                s.curve_saved ? ("saved in " + o.params_file).c_str() : "--curve", c.size(),
                 lo.duty.q16() * 100.0 / Duty::kOne, hi.duty.q16() * 100.0 / Duty::kOne, lo.rest.nm() * 1e-6,
                 hi.rest.nm() * 1e-6);
   }

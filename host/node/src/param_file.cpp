@@ -10,6 +10,7 @@
 #include <cstring>
 #include <filesystem>
 #include <sstream>
+#include <vector>
 
 namespace ldm::node {
 namespace {
@@ -89,7 +90,8 @@ bool write_all(int fd, const std::string& text) {
 ParamFile::ParamFile(std::string path, std::FILE* report, std::string program)
     : path_{std::move(path)}, report_{report}, program_{std::move(program)} {}
 
-std::optional<std::string> ParamFile::load(can::NodeParams& params, ParamsGiven& given, bool& found) const {
+std::optional<std::string> ParamFile::load(can::NodeParams& params, ParamsGiven& given, bool& found,
+                                           std::optional<Curve>* curve) const {
   found = false;
   if (path_.empty()) return std::nullopt;
   std::string text, error;
@@ -107,7 +109,40 @@ std::optional<std::string> ParamFile::load(can::NodeParams& params, ParamsGiven&
   }
   can::NodeParams read = params;
   ParamsGiven marks = given;
+  // The saved curve: two arrays of integers, as many each, a table make_curve takes.
+  const toml::node* duties = doc.get("curve_duty_q16");
+  const toml::node* rests = doc.get("curve_rest_nm");
+  std::optional<Curve> table;
+  if (duties != nullptr || rests != nullptr) {
+    const toml::node* one = duties != nullptr ? duties : rests;
+    const std::string where = path_ + ": " + line_of(one->source()) + ": ";
+    if (duties == nullptr || rests == nullptr)
+      return where + "curve_duty_q16 and curve_rest_nm come together (the saved static curve)";
+    const toml::array* du = duties->as_array();
+    const toml::array* re = rests->as_array();
+    if (du == nullptr || re == nullptr || du->size() != re->size())
+      return where + "curve_duty_q16 and curve_rest_nm must be arrays of integers of one length";
+    std::vector<CurvePoint> points;
+    for (std::size_t i = 0; i < du->size(); ++i) {
+      const bool integers = (*du)[i].is_integer() && (*re)[i].is_integer();
+      const std::int64_t d = integers ? (*du)[i].value<std::int64_t>().value_or(0) : 0;
+      const std::int64_t x = integers ? (*re)[i].value<std::int64_t>().value_or(0) : 0;
+      if (!integers || d < -Duty::kOne || d > Duty::kOne || x <= -(std::int64_t{1} << 30) ||
+          x >= (std::int64_t{1} << 30))
+        return where + "curve point " + std::to_string(i + 1) +
+               ": an integer duty_q16 within +-65536 and rest_nm within +-2^30 each";
+      points.push_back(
+          CurvePoint{Duty::from_q16(static_cast<std::int32_t>(d)), PositionNm{static_cast<std::int32_t>(x)}});
+    }
+    std::size_t bad = 0;
+    const auto made = make_curve(points, bad);
+    if (!made.ok())
+      return where + "the saved curve: " + to_string(made.error()) + " (point " + std::to_string(bad + 1) +
+             ")";
+    table = made.value();
+  }
   for (const auto& [name, node] : doc) {
+    if (name.str() == "curve_duty_q16" || name.str() == "curve_rest_nm") continue;
     const can::ParamInfo* info = nullptr;
     for (const can::ParamInfo& p : can::kParams) {
       if (name.str() == p.name) info = &p;
@@ -130,10 +165,11 @@ std::optional<std::string> ParamFile::load(can::NodeParams& params, ParamsGiven&
   }
   params = read;
   given = marks;
+  if (curve != nullptr) *curve = table;
   return std::nullopt;
 }
 
-std::string format_params(const can::NodeParams& params) {
+std::string format_params(const can::NodeParams& params, const Curve* curve) {
   std::ostringstream os;
   os << "# The node's parameters (the CAN protocol's, in its units), written by SaveParams.\n"
         "# Calibration, limit, tick and node id take effect at the next start (ldm-node: --node overrides\n"
@@ -142,6 +178,16 @@ std::string format_params(const can::NodeParams& params) {
     os << p.name << " = " << params.get(p.id);
     if (*p.unit != '\0') os << "  # " << p.unit;
     os << "\n";
+  }
+  if (curve != nullptr) {
+    os << "# The static curve installed (duty in Q16, 65536 = 100 %; its rest in nm): at the next start it\n"
+          "# takes precedence over --curve / [model] curve.\n";
+    std::ostringstream duties, rests;
+    for (std::size_t i = 0; i < curve->size(); ++i) {
+      duties << (i == 0 ? "" : ", ") << curve->point(i).duty.q16();
+      rests << (i == 0 ? "" : ", ") << curve->point(i).rest.nm();
+    }
+    os << "curve_duty_q16 = [" << duties.str() << "]\ncurve_rest_nm = [" << rests.str() << "]\n";
   }
   return os.str();
 }
@@ -156,10 +202,10 @@ std::uint16_t ParamFile::fail(Code code, const std::string& why) {
   return code;
 }
 
-std::uint16_t ParamFile::save(const can::NodeParams& params) {
+std::uint16_t ParamFile::save(const can::NodeParams& params, const Curve* curve) {
   if (path_.empty()) return fail(kNoFile, "no parameter file (start ldm-node with --params FILE)");
   if (!params.valid()) return fail(kInvalid, "a parameter is outside its range; nothing written");
-  const std::string text = format_params(params);
+  const std::string text = format_params(params, curve);
   const std::string tmp = temp_path();
   {
     Fd f{::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC | O_NOCTTY, 0644)};

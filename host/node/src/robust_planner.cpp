@@ -105,6 +105,9 @@ can::RobustState ThreadedRobustPlanner::ask(const can::RobustAsk& ask, can::Robu
     if (queued_) ++dropped_;  // replaced before the worker started it
     if (answer_) ++dropped_;  // answered, not yet collected
     queued_ = ask;
+    // The ask's curve copied here, in the node's context: the node may install another table
+    // (and later refill this one) while the worker still solves a cancelled ask.
+    if (ask.curve != nullptr) queued_curve_ = *ask.curve;
     queued_serial_ = latest_;
     answer_.reset();
   }
@@ -156,7 +159,9 @@ void ThreadedRobustPlanner::run() {
       robust::release_thread_solver();  // the solver's per-thread state (GLPK's environment)
       return;
     }
-    const can::RobustAsk ask = *queued_;
+    can::RobustAsk ask = *queued_;
+    const std::optional<Curve> curve = ask.curve != nullptr ? queued_curve_ : std::nullopt;
+    ask.curve = curve ? &*curve : nullptr;
     const std::uint64_t serial = queued_serial_;
     queued_.reset();
     const Solve solve = solve_;

@@ -1,6 +1,9 @@
 // The parameter store of ldm-node and ldmd: the node's parameters (can::NodeParams) in a small TOML file, one
 // key per parameter named as in can::kParams (omega_urad_s = 41265760, ...), integers in the
-// wire's units.
+// wire's units. With SaveParams the node's installed static curve too (an upload over CAN, or the
+// start-up table), as curve_duty_q16 = [...] and curve_rest_nm = [...]: the points exactly as the
+// firmware holds them; no keys when the node has none (then --curve or [model] curve applies at
+// the next start, else the saved table takes precedence over them).
 //
 // Loading: a missing file is no error (the node starts from its defaults); a file that is there
 // must be readable and valid: a TOML syntax error, an unknown key, a value that is not an
@@ -53,11 +56,16 @@ class ParamFile {
   // Reads the file over `params` (each key given replaces its field, marked in `given`).
   // Returns the message "FILE: line N: ..." (or "FILE: ..." without a line) when the file is
   // there but unreadable or invalid; nothing when it was read or is missing (`found` says which).
-  std::optional<std::string> load(can::NodeParams& params, ParamsGiven& given, bool& found) const;
+  // `curve` (when not nullptr): the saved static curve, or nothing when the file has none (a
+  // table the firmware would refuse is a message like any invalid value).
+  std::optional<std::string> load(can::NodeParams& params, ParamsGiven& given, bool& found,
+                                  std::optional<Curve>* curve = nullptr) const;
 
   // can::ParamStore: writes every parameter atomically (above). 0, or a Code; the reason is
   // printed to `report` and kept in last_error().
-  std::uint16_t save(const can::NodeParams& params);
+  std::uint16_t save(const can::NodeParams& params) { return save(params, nullptr); }
+  // The same with the node's static curve (nullptr: none; can::Node passes App::curve()).
+  std::uint16_t save(const can::NodeParams& params, const Curve* curve);
   const std::string& last_error() const { return last_error_; }
   std::uint32_t saves() const { return saves_; }
 
@@ -74,7 +82,7 @@ class ParamFile {
 static_assert(can::ParamStore<ParamFile>);
 
 // The file's text for `params` (what save() writes).
-std::string format_params(const can::NodeParams& params);
+std::string format_params(const can::NodeParams& params, const Curve* curve = nullptr);
 
 // The firmware's model for the parameters' calibration and tick (ldm-node, ldmd), and the
 // message for one it cannot run ("the calibration (omega_urad_s ..., tick_us ...) is no model the

@@ -72,6 +72,7 @@ class ThreadedRobustPlanner {
   // Under mutex_:
   std::uint64_t latest_ = 0;              // serial of the latest ask (0: none, or cancelled)
   std::optional<can::RobustAsk> queued_;  // not yet started by the worker
+  std::optional<Curve> queued_curve_;     // its curve (the ask's points to this copy for the worker)
   std::uint64_t queued_serial_ = 0;
   std::optional<can::RobustAnswer> answer_;  // the answer of answer_serial_
   std::uint64_t answer_serial_ = 0;
