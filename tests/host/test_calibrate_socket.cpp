@@ -22,6 +22,7 @@
 #include <thread>
 #include <vector>
 
+#include "child_process.hpp"
 #include "ldm/host/plant.hpp"
 #include "ldm/sim/runner.hpp"
 
@@ -35,56 +36,15 @@ struct Outcome {
   std::string out, err;
 };
 
-std::string read_text(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  std::ostringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
+using ldm::test::read_text;
+using ldm::test::spawn;
+using ldm::test::wait_for;
 
-class Scratch {
+// A scratch directory of this test's.
+class Scratch : public ldm::test::Scratch {
  public:
-  Scratch() {
-    std::string pattern = (fs::temp_directory_path() / "ldm-calibrate-XXXXXX").string();
-    if (mkdtemp(pattern.data()) == nullptr) throw std::runtime_error("mkdtemp failed");
-    path_ = pattern;
-  }
-  ~Scratch() {
-    std::error_code ec;
-    fs::remove_all(path_, ec);
-  }
-  fs::path operator/(const std::string& name) const { return path_ / name; }
-
- private:
-  fs::path path_;
+  Scratch() : ldm::test::Scratch{"ldm-calibrate"} {}
 };
-
-// Starts `exe args...` with stdout and stderr into files; returns its pid.
-pid_t spawn(const std::string& exe, const std::vector<std::string>& args, const fs::path& out,
-            const fs::path& err) {
-  std::vector<std::string> text{exe};
-  text.insert(text.end(), args.begin(), args.end());
-  std::vector<char*> argv;
-  for (std::string& a : text) argv.push_back(a.data());
-  argv.push_back(nullptr);
-  const std::string out_path = out.string(), err_path = err.string();
-  const pid_t pid = fork();
-  if (pid < 0) throw std::runtime_error("fork failed");
-  if (pid == 0) {
-    const int o = open(out_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    const int e = open(err_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    if (o < 0 || e < 0 || dup2(o, STDOUT_FILENO) < 0 || dup2(e, STDERR_FILENO) < 0) _exit(126);
-    execv(argv[0], argv.data());
-    _exit(127);
-  }
-  return pid;
-}
-int wait_for(pid_t pid) {
-  int status = 0;
-  while (waitpid(pid, &status, 0) < 0)
-    if (errno != EINTR) return -1;
-  return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + (WIFSIGNALED(status) ? WTERMSIG(status) : 0);
-}
 
 // An ldm-node on a Unix socket, stopped (SIGTERM) when it goes.
 class Node {
