@@ -11,6 +11,7 @@
 #include <filesystem>
 #include <fstream>
 #include <random>
+#include <span>
 #include <sstream>
 #include <string>
 #include <thread>
@@ -290,6 +291,17 @@ struct BadCase {
   const char* expect;  // in the message
 };
 
+// Each case's configuration is refused with one line containing its expected text.
+void expect_one_line_errors(std::span<const BadCase> cases) {
+  for (const BadCase& bc : cases) {
+    ldm::ldmd::DaemonConfig out;
+    const auto bad = ldm::ldmd::parse_config(bc.text, "t.toml", out);
+    ASSERT_TRUE(bad) << bc.text;
+    EXPECT_NE(bad->find(bc.expect), std::string::npos) << "got: " << *bad << "\nwanted: " << bc.expect;
+    EXPECT_EQ(bad->find('\n'), std::string::npos) << *bad;
+  }
+}
+
 // A minimal valid file (6 lines): a software PWM, a DIR line, a socket.
 const std::string kOkBridge = R"([bridge]
 style = "pwm_dir"
@@ -333,13 +345,7 @@ TEST(LdmdConfig, EveryBadFileIsOneMessageNamingTheLineAndKey) {
        "}\n",
        "no way to command the driver"},
   };
-  for (const BadCase& bc : cases) {
-    ldm::ldmd::DaemonConfig out;
-    const auto bad = ldm::ldmd::parse_config(bc.text, "t.toml", out);
-    ASSERT_TRUE(bad) << bc.text;
-    EXPECT_NE(bad->find(bc.expect), std::string::npos) << "got: " << *bad << "\nwanted: " << bc.expect;
-    EXPECT_EQ(bad->find('\n'), std::string::npos) << *bad;
-  }
+  expect_one_line_errors(cases);
 }
 
 // [model] curve: the points in the firmware's units (duties rounded to Q16, rests to whole nm),
@@ -418,13 +424,7 @@ TEST(LdmdConfig, EveryBadCurveIsOneMessageNamingTheKeyAndTheProblem) {
        "model.kurve: unknown key (known here: plant, omega_rad_s, zeta, "
        "gain_mm_per_duty, duty_limit_pct, curve)"},
   };
-  for (const BadCase& bc : cases) {
-    ldm::ldmd::DaemonConfig out;
-    const auto bad = ldm::ldmd::parse_config(bc.text, "t.toml", out);
-    ASSERT_TRUE(bad) << bc.text;
-    EXPECT_NE(bad->find(bc.expect), std::string::npos) << "got: " << *bad << "\nwanted: " << bc.expect;
-    EXPECT_EQ(bad->find('\n'), std::string::npos) << *bad;
-  }
+  expect_one_line_errors(cases);
   std::printf("figure ldmd_config_bad_curves %zu files, one line each (limit >= 17)\n", std::size(cases));
 
   // `ldmd --check` (and a start) reports it as every other configuration error: one line, exit 2.
