@@ -696,6 +696,12 @@ TEST(IdentifyCli, TextOutput) {
   const CliResult f = run_sim({"identify", (dir / "full.csv").string()});
   ASSERT_EQ(f.status, 0) << f.err;
   EXPECT_NE(f.out.find("note: the residuals are correlated"), std::string::npos) << f.out;
+  // Without --dead-band-mm the intervals say they leave friction out; with it, its share.
+  EXPECT_NE(f.out.find("note: the intervals are the noise's alone"), std::string::npos) << f.out;
+  const CliResult b = run_sim({"identify", (dir / "full.csv").string(), "--dead-band-mm", "0.117"});
+  ASSERT_EQ(b.status, 0) << b.err;
+  EXPECT_EQ(b.out.find("note: the intervals are the noise's alone"), std::string::npos) << b.out;
+  EXPECT_NE(b.out.find("+ the worst shift of a 0.117 mm dead band"), std::string::npos) << b.out;
 }
 
 // --out: a plant file ldm-sim --plant runs, calibrated as identified.

@@ -384,6 +384,10 @@ int run_identify(const IdentifyOptions& options) {
     out += format("(by about %.2f x for AR(1) residuals)\n",
                   std::sqrt((1.0 + fit.residual_lag1) / std::max(1e-9, 1.0 - fit.residual_lag1)));
   }
+  if (options.dead_band_m == 0.0)
+    out +=
+        "note: the intervals are the noise's alone; friction's dead band (stiction: the coil rests anywhere "
+        "within +-friction / stiffness) biases the gain and is not in them: give --dead-band-mm\n";
   out += "start of the fit: " + fit.start +
          format(", then %g Levenberg-Marquardt iterations", static_cast<double>(fit.iterations));
   if (fit.arx_decimation > 0)
