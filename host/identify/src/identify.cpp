@@ -637,14 +637,16 @@ Result identify(const Recording& recording, const Options& options) {
                                       &fit.coil_tau_s};
   std::vector<double> residuals;
   std::vector<Vec> rows;
-  evaluate(d, best->theta, true, &residuals, &rows);
+  // The Jacobian's rows only for the dead band's share; the residuals always.
+  const bool banded = options.dead_band_m > 0.0;
+  evaluate(d, best->theta, banded, &residuals, banded ? &rows : nullptr);
   // The dead band's share (Options::dead_band_m): the estimate moves by (J^T J)^-1 J^T dx for a
   // small displacement dx of the samples; stiction leaves the coil anywhere within +-B of where
   // the model rests it, so each stretch of constant duty may carry its own offset b_j, |b_j| <= B.
   // The worst case over them is B sum_j |sum_{k in stretch j} c_k| for the row c of
   // (J^T J)^-1 J^T. Sample k's stretch is that of the duty it ends (sample 0: the duty before).
   std::array<double, kParameters> systematic{};
-  if (options.dead_band_m > 0.0) {
+  if (banded) {
     Vec run_sum{};
     const auto close_stretch = [&] {
       for (std::size_t i = 0; i < kParameters; ++i) systematic[i] += std::fabs(run_sum[i]);
