@@ -36,6 +36,11 @@ ldm_add_test(test_curve
 ldm_add_test(test_concurrency
   SOURCES test_concurrency.cpp test_recorder.cpp
   LIBS ldm_firmware ldm_hal_fake)
+# The same, every thread on one processor: a wait that spins without yielding hangs there (it
+# did on CI, where two of these ran beside each other's threads on two cores).
+add_test(NAME concurrency_one_core
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/one_core.sh $<TARGET_FILE:test_concurrency>)
+set_tests_properties(concurrency_one_core PROPERTIES TIMEOUT 300)
 
 # Integer-only guarantee: -mgeneral-regs-only makes any use of float or double a compile error.
 add_library(firmware_freestanding_check OBJECT freestanding_check.cpp)

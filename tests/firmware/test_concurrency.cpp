@@ -22,6 +22,9 @@ namespace {
 using namespace ldm;
 
 // Sanitizers slow threads down by 5 to 20 times: fewer rounds there, the same checks.
+// Every wait yields its processor: the tests must finish when their threads share one core (a
+// loaded CI machine; the test concurrency_one_core runs them so), where a busy wait spins
+// through whole time slices while the thread it waits for has no processor.
 #if defined(__SANITIZE_THREAD__) || defined(__SANITIZE_ADDRESS__)
 constexpr int kScale = 10;
 #else
@@ -99,6 +102,7 @@ TEST(Mailbox, ReaderSeesWholeValuesInPublicationOrder) {
       ++taken;
     }
     if (finished) break;
+    std::this_thread::yield();
   }
   writer.join();
   print_figure("mailbox_torn_values", static_cast<long long>(torn), "values", "0");
@@ -112,14 +116,20 @@ TEST(SpscRing, EveryValueArrivesOnceInOrder) {
   SpscRing<std::uint32_t, 8> ring;
   const std::uint32_t n = 1'000'000 / kScale;
   std::thread producer([&] {
-    for (std::uint32_t i = 1; i <= n;)
-      if (ring.push(i)) ++i;
+    for (std::uint32_t i = 1; i <= n;) {
+      if (ring.push(i))
+        ++i;
+      else
+        std::this_thread::yield();  // full
+    }
   });
   std::uint32_t expect = 1, wrong = 0, v = 0;
   while (expect <= n) {
     if (ring.pop(v)) {
       wrong += v != expect ? 1 : 0;
       ++expect;
+    } else {
+      std::this_thread::yield();  // empty
     }
   }
   producer.join();
@@ -185,6 +195,9 @@ TEST(Scheduler, AFaultWinsNoBridgeWriteAfterItHasLatched) {
     while (!stop.load(std::memory_order_relaxed)) {
       if (++k % 3 == 0) sched.submit(p, sched.next_tick(), sched.basis());
       sched.on_tick();
+      // Every round waits for this thread to enable the bridge: on one core, without the
+      // yield, each round would cost a whole time slice of ticks.
+      if (k % 64 == 0) std::this_thread::yield();
     }
   });
   std::mt19937 rng{7};

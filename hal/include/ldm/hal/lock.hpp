@@ -6,6 +6,9 @@
 
 #include <atomic>
 #include <concepts>
+#if defined(__linux__)
+#include <sched.h>
+#endif
 
 namespace ldm::hal {
 
@@ -21,10 +24,16 @@ concept Mutex = requires(L& l) {
 };
 
 // A test-and-set spin lock: for host tests and simulation, where every context is a thread.
+// On Linux a waiter gives up its processor after a few tries: when the threads outnumber the
+// processors (a loaded CI machine, one core), spinning through whole time slices while the
+// holder waits for a processor made a contended test take minutes instead of a second.
 class SpinLock {
  public:
   void lock() noexcept {
-    while (flag_.test_and_set(std::memory_order_acquire)) {
+    for (unsigned tries = 1; flag_.test_and_set(std::memory_order_acquire); ++tries) {
+#if defined(__linux__)
+      if (tries % 64 == 0) sched_yield();
+#endif
     }
   }
   void unlock() noexcept { flag_.clear(std::memory_order_release); }
