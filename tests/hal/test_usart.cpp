@@ -389,8 +389,15 @@ TEST(Usart, AnInterruptInsideWritesReadModifyWriteLosesNothing) {
 TEST(ByteRing, CarriesEveryByteInOrderBetweenTwoThreads) {
   stm32::ByteRing<64> ring;
   constexpr int kBytes = 200'000;
+  // A side that finds the ring full (empty) yields after a few tries: on one processor (a
+  // loaded machine) the other side needs it, and spinning costs a whole time slice.
+  const auto wait = [](int& tries) {
+    if (++tries % 64 == 0) std::this_thread::yield();
+  };
   std::thread producer([&] {
+    int tries = 0;
     for (int i = 0; i < kBytes;) {
+      const int before = i;
       if (i % 7 == 0) {
         const std::uint8_t block[5] = {static_cast<std::uint8_t>(i), static_cast<std::uint8_t>(i + 1),
                                        static_cast<std::uint8_t>(i + 2), static_cast<std::uint8_t>(i + 3),
@@ -402,12 +409,16 @@ TEST(ByteRing, CarriesEveryByteInOrderBetweenTwoThreads) {
       } else if (ring.push(static_cast<std::uint8_t>(i))) {
         ++i;
       }
+      if (i == before) wait(tries);
     }
   });
-  int bad = 0;
+  int bad = 0, tries = 0;
   for (int i = 0; i < kBytes;) {
     std::uint8_t b;
-    if (!ring.pop(b)) continue;
+    if (!ring.pop(b)) {
+      wait(tries);
+      continue;
+    }
     if (b != static_cast<std::uint8_t>(i)) ++bad;
     ++i;
   }
