@@ -277,7 +277,7 @@ TEST(LdmNodeCurve, BadTablesExitTwoWithOneLine) {
   const struct {
     std::string curve;
     const char* needle;
-  } cases[] = {{"10:5", "--curve: curve table: 1 points: a curve needs at least 2 points"},
+  } cases[] = {{"10:5", "--curve: curve table: 1 point: a curve needs at least 2 points"},
                {"10:5,5:6", "--curve: curve table: point 2 (5 %, 6 mm): duties must increase"},
                {"10:x,20:3", "--curve: point 1: the rest is not a number (mm)"},
                {"10,20:3", "--curve: point 1 '10' is not DUTY_PCT:MM"},

@@ -399,7 +399,7 @@ TEST(LdmdConfig, EveryBadCurveIsOneMessageNamingTheKeyAndTheProblem) {
   const std::string m = kOkBridge + "[model]\n";  // [model] on line 7, the curve on line 8
   const BadCase cases[] = {
       {m + "curve = 5\n", "t.toml: line 8: model.curve: must be an array of [DUTY_PCT, MM] pairs"},
-      {m + "curve = [[0, 0]]\n", "line 8: model.curve: 1 points: a curve needs at least 2 points"},
+      {m + "curve = [[0, 0]]\n", "line 8: model.curve: 1 point: a curve needs at least 2 points"},
       {m + "curve = []\n", "model.curve: 0 points: a curve needs at least 2 points"},
       {m + "curve = " + seventeen + "\n", "model.curve: 17 points: a curve holds at most 16 points"},
       {m + "curve = [[0, 0], [10]]\n", "model.curve: point 2: must be an array of [DUTY_PCT, MM] pairs"},

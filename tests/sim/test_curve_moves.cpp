@@ -270,7 +270,7 @@ TEST(CurveMoves, BadTablesAreRefusedWithOneLineNamingThePoint) {
   const auto has = [](const std::string& text, const char* part) {
     EXPECT_NE(text.find(part), std::string::npos) << text;
   };
-  has(error({{0.1, 0.1 * g}}), "curve table: 1 points: a curve needs at least 2 points");
+  has(error({{0.1, 0.1 * g}}), "curve table: 1 point: a curve needs at least 2 points");
   std::vector<CurvePointSpec> many;
   for (int i = 0; i < 17; ++i) many.push_back({i * 0.05 - 0.4, (i * 0.05 - 0.4) * g});
   has(error(many), "curve table: 17 points: a curve holds at most 16 points");

@@ -848,6 +848,7 @@ std::string edited(const std::string& name) {
   if (name == "NonIncreasingTime") return replace_line(good, 30, "0.027,0.001,0,0.3,0");
   if (name == "NonUniformTime") return replace_line(good, 30, "0.0281,0.001,0,0.3,0");
   if (name == "FieldCount") return replace_line(good, 30, "0.028,0.001,0,0.3");
+  if (name == "OneField") return replace_line(good, 30, "0.028");
   if (name == "TooShort") return first_lines(good, 41);  // the header and 40 samples
   if (name == "ConstantDuty") {
     std::string out = "t_s,x_m,duty\n";
@@ -882,6 +883,7 @@ const BadCsv kBadCsvs[] = {
     {"NonIncreasingTime", "line 30: t_s 0.027 is not after", 2},
     {"NonUniformTime", "line 30: t_s 0.0281 is off the uniform grid", 2},
     {"FieldCount", "line 30: 4 fields, the header has 5", 2},
+    {"OneField", "line 30: 1 field, the header has 5", 2},
     {"TooShort", "40 samples, at least 50 needed", 2},
     {"ConstantDuty", "the duty is constant", 2},
     {"Empty", "empty file", 2},

@@ -82,8 +82,8 @@ std::string parse_series_csv(std::string_view text, const char* signal_name, std
     if (trim(lines[l]).empty()) return line_name + " is empty";
     const std::vector<std::string_view> fields = fields_of(lines[l]);
     if (fields.size() != header.size())
-      return line_name + ": " + std::to_string(fields.size()) + " fields, the header has " +
-             std::to_string(header.size());
+      return line_name + ": " + std::to_string(fields.size()) + (fields.size() == 1 ? " field" : " fields") +
+             ", the header has " + std::to_string(header.size());
     double values[3] = {0.0, 0.0, 0.0};
     for (std::size_t c = 0; c < 3; ++c) {
       const std::string_view field = fields[column[c]];

@@ -235,7 +235,7 @@ std::string curve_for(const std::vector<CurvePointSpec>& points, Curve& out) {
            fmt(points[i].rest_m * 1e3) + " mm): ";
   };
   if (points.size() < 2 || points.size() > Curve::kMaxPoints)
-    return "curve table: " + std::to_string(points.size()) + " points: " +
+    return "curve table: " + std::to_string(points.size()) + (points.size() == 1 ? " point: " : " points: ") +
            to_string(points.size() < 2 ? CurveError::too_few_points : CurveError::too_many_points);
   std::vector<CurvePoint> q;
   for (std::size_t i = 0; i < points.size(); ++i) {
