@@ -786,6 +786,15 @@ TEST(IdentifyCli, PlantFileIdentifiedTableIsChecked) {
   r = run_sim({"--plant", (dir / "negative.toml").string(), "--target-mm", "5"});
   EXPECT_EQ(r.status, 2);
   EXPECT_NE(r.err.find("identified.coil_tau_s: must be a finite number >= 0"), std::string::npos) << r.err;
+  // omega and zeta are > 0: the robust set is a percentage of them.
+  for (const char* key : {"omega_rad_s", "zeta"}) {
+    write_text(dir / "zero.toml", std::string("[plant]\nmass_kg = 0.01\n[identified]\n") + key + " = 0.0\n");
+    r = run_sim({"--plant", (dir / "zero.toml").string(), "--target-mm", "5"});
+    EXPECT_EQ(r.status, 2);
+    EXPECT_NE(r.err.find(std::string("identified.") + key + ": must be a finite number > 0 (got 0)"),
+              std::string::npos)
+        << r.err;
+  }
   write_text(dir / "other.toml", "[plant]\nmass_kg = 0.01\n[other]\nx = 1\n");
   r = run_sim({"--plant", (dir / "other.toml").string(), "--target-mm", "5"});
   EXPECT_EQ(r.status, 2);

@@ -103,36 +103,38 @@ std::string describe(const toml::source_region& where) {
 using I = IdentifiedModel;
 
 // The numeric keys of [identified]: the six the identification is (value and standard error of
-// omega, zeta and gain) are required.
+// omega, zeta and gain) are required. Each is finite; some are >= 0, omega and zeta > 0 (the
+// robust set is a percentage of them).
+enum class Sign { any, non_negative, positive };
 struct IdentifiedField {
   const char* key;
   double I::*member;
   bool required;
-  bool non_negative;
+  Sign sign;
 };
 const std::array<IdentifiedField, 22> kIdentifiedFields{{
-    {"omega_rad_s", &I::omega_rad_s, true, false},
-    {"omega_rad_s_stderr", &I::omega_rad_s_stderr, true, true},
-    {"zeta", &I::zeta, true, false},
-    {"zeta_stderr", &I::zeta_stderr, true, true},
-    {"gain_m_per_duty", &I::gain_m_per_duty, true, false},
-    {"gain_m_per_duty_stderr", &I::gain_m_per_duty_stderr, true, true},
-    {"offset_m", &I::offset_m, false, false},
-    {"offset_m_stderr", &I::offset_m_stderr, false, true},
-    {"dead_band_m", &I::dead_band_m, false, true},
-    {"omega_rad_s_systematic", &I::omega_rad_s_systematic, false, true},
-    {"zeta_systematic", &I::zeta_systematic, false, true},
-    {"gain_m_per_duty_systematic", &I::gain_m_per_duty_systematic, false, true},
-    {"coil_tau_s", &I::coil_tau_s, false, true},
-    {"coil_tau_s_stderr", &I::coil_tau_s_stderr, false, true},
-    {"correlation_omega_zeta", &I::correlation_omega_zeta, false, false},
-    {"correlation_omega_gain", &I::correlation_omega_gain, false, false},
-    {"correlation_zeta_gain", &I::correlation_zeta_gain, false, false},
-    {"t_quantile", &I::t_quantile, false, true},
-    {"rms_residual_m", &I::rms_residual_m, false, true},
-    {"residual_lag1", &I::residual_lag1, false, false},
-    {"samples", &I::samples, false, true},
-    {"sample_interval_s", &I::sample_interval_s, false, true},
+    {"omega_rad_s", &I::omega_rad_s, true, Sign::positive},
+    {"omega_rad_s_stderr", &I::omega_rad_s_stderr, true, Sign::non_negative},
+    {"zeta", &I::zeta, true, Sign::positive},
+    {"zeta_stderr", &I::zeta_stderr, true, Sign::non_negative},
+    {"gain_m_per_duty", &I::gain_m_per_duty, true, Sign::any},
+    {"gain_m_per_duty_stderr", &I::gain_m_per_duty_stderr, true, Sign::non_negative},
+    {"offset_m", &I::offset_m, false, Sign::any},
+    {"offset_m_stderr", &I::offset_m_stderr, false, Sign::non_negative},
+    {"dead_band_m", &I::dead_band_m, false, Sign::non_negative},
+    {"omega_rad_s_systematic", &I::omega_rad_s_systematic, false, Sign::non_negative},
+    {"zeta_systematic", &I::zeta_systematic, false, Sign::non_negative},
+    {"gain_m_per_duty_systematic", &I::gain_m_per_duty_systematic, false, Sign::non_negative},
+    {"coil_tau_s", &I::coil_tau_s, false, Sign::non_negative},
+    {"coil_tau_s_stderr", &I::coil_tau_s_stderr, false, Sign::non_negative},
+    {"correlation_omega_zeta", &I::correlation_omega_zeta, false, Sign::any},
+    {"correlation_omega_gain", &I::correlation_omega_gain, false, Sign::any},
+    {"correlation_zeta_gain", &I::correlation_zeta_gain, false, Sign::any},
+    {"t_quantile", &I::t_quantile, false, Sign::non_negative},
+    {"rms_residual_m", &I::rms_residual_m, false, Sign::non_negative},
+    {"residual_lag1", &I::residual_lag1, false, Sign::any},
+    {"samples", &I::samples, false, Sign::non_negative},
+    {"sample_interval_s", &I::sample_interval_s, false, Sign::non_negative},
 }};
 
 std::optional<std::string> read_identified(const toml::table& table, IdentifiedModel& out) {
@@ -155,9 +157,14 @@ std::optional<std::string> read_identified(const toml::table& table, IdentifiedM
     }
     if (!node.is_number()) return describe(node.source()) + ": identified." + key + " must be a number";
     const double value = node.value<double>().value_or(0.0);
-    if (!std::isfinite(value) || (field->non_negative && value < 0.0))
+    const bool bad_sign =
+        (field->sign == Sign::non_negative && value < 0.0) || (field->sign == Sign::positive && value <= 0.0);
+    if (!std::isfinite(value) || bad_sign)
       return describe(node.source()) + ": identified." + key + ": must be a finite number" +
-             (field->non_negative ? " >= 0" : "") + " (got " + format_value(value) + ")";
+             (field->sign == Sign::non_negative ? " >= 0"
+              : field->sign == Sign::positive   ? " > 0"
+                                                : "") +
+             " (got " + format_value(value) + ")";
     read.*(field->member) = value;
   }
   for (const IdentifiedField& f : kIdentifiedFields) {
