@@ -33,6 +33,10 @@ ldm_add_test(test_curve_moves SOURCES test_curve_moves.cpp LIBS ldm_sim ldm_plan
 
 # Sensorless identification (host/identify/current.hpp): omega and zeta from the coil current of
 # the full plant under switching PWM, read through the fake current-sense ADC.
+# The identification's input edge under attack: seeded random mutations of good position and
+# current recordings through the parsers, the checks and the fits (one line or a model in range).
+ldm_add_test(test_identify_mutations SOURCES test_identify_mutations.cpp LIBS ldm_identify)
+
 ldm_add_test(test_identify_current SOURCES sim_cli.cpp test_identify_current.cpp
   LIBS ldm_identify ldm_plant ldm_hal_fake nlohmann_json::nlohmann_json)
 target_compile_definitions(test_identify_current PRIVATE LDM_SIM_EXE="$<TARGET_FILE:ldm-sim>")
