@@ -4,9 +4,9 @@ add_subdirectory(${LDM_BOARD})
 
 # The firmware application for the board (boards/common/app_main.cpp); the bluepill's images are
 # held to the budgets: flash <= 16 KiB, static RAM (data + bss) <= 4 KiB. The application images
-# (ldm-app-*) carry the CAN node, SLCAN and the USART besides (about 21,600 bytes; the protocol's
-# table stays out of them, see can_protocol.hpp), or the node and bxCAN (ldm-app-can-*, about
-# 20,000): flash <= 24 KiB for them, of the part's 64.
+# (ldm-app-*) carry the CAN node, SLCAN and the USART besides (the protocol's table stays out of
+# them, see can_protocol.hpp), or the node and bxCAN (ldm-app-can-*): flash <= 24 KiB for them, of
+# the part's 64 (their sizes and headroom: boards/bluepill-f103/README.md).
 if(LDM_BOARD STREQUAL "bluepill-f103")
   set(budget MAX_FLASH 16384 MAX_RAM 4096)
   set(app_budget MAX_FLASH 24576 MAX_RAM 4096)
