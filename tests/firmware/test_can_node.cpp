@@ -758,6 +758,49 @@ TEST(CanNodeCurve, ClearRestoresTheLinearGainBitForBit) {
   std::printf("figure can_node_curve_clear_points_compared %d points (limit 49)\n", compared);
 }
 
+// Stop targets the nearest position the limit can hold, by the table's rests: a node with a 20 %
+// limit and the bent table, its estimate beyond either edge (started there), comes to the table's
+// rest of the duty just inside the limit, 3.6 mm or -4.8 mm (the table is not symmetric). The
+// linear gain's edges (13.3 mm either way) would have kept the estimate as the target, a hold of
+// 33 % or 42 % the limit refuses.
+TEST(CanNodeCurve, StopTargetsTheTablesEdgeOfTheLimit) {
+  const Curve table = make_curve(kBent).value();
+  for (const std::int32_t start_nm : {6'000'000, -10'000'000}) {
+    Rig r;
+    TestApp app{r.bridge,
+                r.dog,
+                r.lock,
+                r.model,
+                AppConfig{Duty::from_centi_pct(2000), Ticks{4}, Ticks{0}, &table},
+                State{start_nm, 0}};
+    app.start();
+    Rig::NodeT node{app, r.params, r.store};
+    auto tick = [&](int n) {
+      for (int i = 0; i < n; ++i) {
+        app.on_tick();
+        app.poll();
+        node.poll(r.port);
+        r.clock.advance();
+      }
+    };
+    tick(2);
+    ASSERT_NEAR(app.status().estimate.nm(), start_nm, 1000);  // (decaying toward the rest of duty 0)
+    const Duty inside = Duty::from_q16((start_nm > 0 ? 1 : -1) * (app.limit().q16() - 1));
+    const std::int32_t edge = table.rest_nm(inside);
+    ASSERT_FALSE(app.hold_duty(PositionNm{start_nm}).ok()) << "the start must lie beyond what 20 % holds";
+    ASSERT_GT(std::abs(start_nm), std::abs(edge));
+    node.receive(encode(kNode, Stop{}));
+    tick(20'000);  // 2 s
+    EXPECT_TRUE(r.take<Error>().empty());
+    EXPECT_EQ(app.status().target.nm(), edge);
+    EXPECT_TRUE(app.status().move_done);
+    EXPECT_EQ(app.status().applied, inside);
+    EXPECT_NEAR(app.status().estimate.nm(), edge, 200);
+    std::printf("figure can_node_curve_stop_edge_from_%+.1fmm %.4f mm (limit %.4f)\n", start_nm * 1e-6,
+                edge * 1e-6, edge * 1e-6);
+  }
+}
+
 }  // namespace
 
 namespace {
