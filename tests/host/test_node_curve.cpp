@@ -196,9 +196,23 @@ TEST(LdmNodeCurve, TheRobustProfileEndsOnTheTablesHold) {
 TEST(LdmNodeCurve, AnUploadedTableLandsTheMoveWhereTheLinearGainMisses) {
   Scratch dir;
   const std::string curve = measured_curve();
-  const Landing uploaded = land(dir, "uploaded", {}, {{"10"}}, 0.5, {{"curve", curve}});
+  // --show reads the node's table: none before the upload, then the table sent.
+  const Landing uploaded =
+      land(dir, "uploaded", {}, {{"10"}}, 0.5,
+           {{"curve", "--show"}, {"curve", curve}, {"curve", "--show", curve}, {"curve", "--show"}});
   ASSERT_TRUE(uploaded.ok) << uploaded.why;
-  EXPECT_NE(uploaded.before_out.find("node 1 curve installed: 16 points, checksum 0x"), std::string::npos)
+  EXPECT_NE(
+      uploaded.before_out.find(
+          "node 1 curve: none (the model's linear gain)\nnode 1 curve installed: 16 points, checksum 0x"),
+      std::string::npos)
+      << uploaded.before_out;
+  const std::size_t at = uploaded.before_out.find("checksum 0x");
+  ASSERT_NE(at, std::string::npos);
+  const std::string checksum = uploaded.before_out.substr(at, 15);  // "checksum 0xABCD"
+  EXPECT_NE(uploaded.before_out.find("node 1 curve: 16 points, " + checksum + ": the table given\n"),
+            std::string::npos)
+      << uploaded.before_out;
+  EXPECT_NE(uploaded.before_out.find("node 1 curve: 16 points, " + checksum + "\n"), std::string::npos)
       << uploaded.before_out;
   const Landing linear = land(dir, "linear", {}, {{"10"}}, 0.5);
   ASSERT_TRUE(linear.ok) << linear.why;
@@ -244,12 +258,31 @@ TEST(LdmNodeCurve, LdmctlCurveRefusalsAreOneLine) {
   const int busy =
       wait_for(spawn(LDMCTL_EXE, {"--socket", sock, "curve", measured_curve()}, dir / "out", dir / "err"));
   err = read_text(dir / "err");
+  const int not_it = wait_for(spawn(LDMCTL_EXE, {"--socket", sock, "curve", "--show", measured_curve()},
+                                    dir / "show.out", dir / "show.err"));
   kill(node, SIGTERM);
   wait_for(node);
   EXPECT_EQ(busy, 1) << err;
   EXPECT_NE(err.find("ldmctl: node 1 refused Curve: busy (a curve is taken at rest only"), std::string::npos)
       << err;
   EXPECT_EQ(std::count(err.begin(), err.end(), '\n'), 1) << err;
+  // --show with a table the node does not have: exit 1, one line saying what each is.
+  err = read_text(dir / "show.err");
+  EXPECT_EQ(not_it, 1) << err;
+  EXPECT_NE(
+      err.find("ldmctl: node 1: the node's curve is not the table given (it has none (the model's linear "
+               "gain); the table: 16 points, checksum 0x"),
+      std::string::npos)
+      << err;
+  EXPECT_EQ(std::count(err.begin(), err.end(), '\n'), 1) << err;
+  // --show and --clear contradict each other: exit 2, nothing sent.
+  const int both =
+      wait_for(spawn(LDMCTL_EXE, {"--socket", sock, "curve", "--show", "--clear"}, dir / "out", dir / "err"));
+  err = read_text(dir / "err");
+  EXPECT_EQ(both, 2) << err;
+  EXPECT_NE(err.find("ldmctl: curve: --show reads the node's table, --clear removes it: not both"),
+            std::string::npos)
+      << err;
 }
 
 // With --params, save keeps the uploaded table: the node restarted without it (no --curve) lands

@@ -405,6 +405,56 @@ int curve(const Request& rq, Link& link) {
   }
 }
 
+// curve --show: CurveInfo remote frames until one is not pending; with a table, it must be that one.
+int curve_show(const Request& rq, Link& link) {
+  const std::uint8_t n = rq.node;
+  json j = {{"node", n}, {"command", "curve"}};
+  const auto deadline = after(rq.timeout_s);
+  hal::CanFrame ask;
+  ask.id = can::frame_id(n, can::Cmd::curve_info);
+  ask.remote = true;
+  ask.len = can::message_of(can::Cmd::curve_info).len;
+  std::optional<Clock::time_point> asked_at;
+  for (;;) {
+    // Asked again every kFresh until a CurveInfo that is not pending (an upload in progress) comes.
+    if (!asked_at || Clock::now() - *asked_at >= kFresh) {
+      link.send(ask, deadline);
+      asked_at = Clock::now();
+    }
+    hal::CanFrame f;
+    if (!link.receive(f, std::min(deadline, *asked_at + kFresh))) {
+      if (interrupted()) return failure(rq, "interrupted", j);
+      if (Clock::now() >= deadline)
+        return failure(rq,
+                       node_text(n) + ": no CurveInfo within " + seconds_text(rq.timeout_s) +
+                           " (is the node on the bus, with this node number? older firmware?)",
+                       j);
+      continue;
+    }
+    if (!is(f, n, can::Cmd::curve_info)) continue;
+    const auto d = can::decode<can::CurveInfo>(f);
+    if (!d.ok() || d.msg.pending) continue;
+    j["count"] = d.msg.count;
+    j["checksum"] = d.msg.checksum;
+    const std::string has = d.msg.count == 0
+                                ? "none (the model's linear gain)"
+                                : std::to_string(d.msg.count) + " points, checksum " + hex16(d.msg.checksum);
+    if (rq.curve_compare) {
+      const auto count = static_cast<std::uint8_t>(rq.curve.size());
+      const std::uint16_t want = can::curve_checksum(std::span<const CurvePoint>(rq.curve));
+      j["matches"] = d.msg.count == count && d.msg.checksum == want;
+      if (!j["matches"].get<bool>())
+        return failure(rq,
+                       node_text(n) + ": the node's curve is not the table given (it has " + has +
+                           "; the table: " + std::to_string(count) + " points, checksum " + hex16(want) + ")",
+                       j);
+    }
+    j["ok"] = true;
+    print(rq, node_text(n) + " curve: " + has + (rq.curve_compare ? ": the table given" : ""), j);
+    return 0;
+  }
+}
+
 // status: a remote Status frame, its answer, then the node's next heartbeat.
 int status(const Request& rq, Link& link) {
   const std::uint8_t n = rq.node;
@@ -518,7 +568,7 @@ int run(const Request& rq, Bus& bus) {
       case Op::monitor: return monitor(rq, link);
       case Op::scan: return scan(rq, link);
       case Op::calibrate: return calibrate(rq, link);
-      case Op::curve: return curve(rq, link);
+      case Op::curve: return rq.curve_show ? curve_show(rq, link) : curve(rq, link);
     }
   } catch (const BusFailure& e) {
     return failure(rq, e.what());

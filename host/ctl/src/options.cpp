@@ -88,7 +88,7 @@ struct Flags {
   std::string duty_pct, doublet_ms = "20", record_ms = "400", csv, supply_v;
   bool no_upload = false, no_save = false;
   std::string curve_table;
-  bool curve_clear = false;
+  bool curve_clear = false, curve_show = false;
   CLI::Option *duty_opt = nullptr, *csv_opt = nullptr, *supply_opt = nullptr;
   CLI::Option *interface_opt = nullptr, *serial_opt = nullptr, *socket_opt = nullptr, *baud_opt = nullptr,
               *bitrate_opt = nullptr, *node_opt = nullptr, *timeout_opt = nullptr, *profile_opt = nullptr,
@@ -202,9 +202,14 @@ void build_stages(const Flags& f, Request& r) {
 // (sim::curve_for: Q16 duties, whole nm), every rule checked before anything is sent.
 void build_curve(const Flags& f, Request& r) {
   const bool table = !f.curve_table.empty();
+  if (f.curve_show && f.curve_clear)
+    fail("curve: --show reads the node's table, --clear removes it: not both");
+  r.curve_show = f.curve_show;
+  r.curve_compare = f.curve_show && table;
+  if (f.curve_show && !table) return;
   if (table == f.curve_clear)
     fail(table ? "curve: give the table or --clear, not both"
-               : "curve: give the table \"D1:MM1,D2:MM2,...\" (duty %: rest mm), or --clear");
+               : "curve: give the table \"D1:MM1,D2:MM2,...\" (duty %: rest mm), --clear, or --show");
   if (f.curve_clear) return;
   std::vector<sim::CurvePointSpec> points;
   if (std::string bad = sim::parse_curve(f.curve_table, "curve", points); !bad.empty()) fail(bad);
@@ -399,7 +404,10 @@ From rest (the node idle with its move done, or safe), the node checks the table
 every later move in place of its linear gain; ldmctl confirms it with a CurveInfo remote frame
 (the count and the CRC-16 of the points) and prints what was installed. --clear: back to the
 model's linear gain. ldm-node and ldmd keep it with save; a board forgets it at a reset.
-Example: ldmctl --socket /tmp/node1.sock curve "-40:-12.1,-10:-2.9,0:0,20:5.6,40:10.2")";
+--show: send nothing but the CurveInfo remote frame and print the node's table (count and
+checksum; "none" for the linear gain); with a table too, exit 1 unless the node's is that table.
+Examples: ldmctl --socket /tmp/node1.sock curve "-40:-12.1,-10:-2.9,0:0,20:5.6,40:10.2"
+          ldmctl --interface can0 curve --show "-40:-12.1,-10:-2.9,0:0,20:5.6,40:10.2")";
 
 constexpr const char* kMonitorFooter = R"(
 Every frame decoded by the protocol's table: "node 1 Heartbeat state=moving fault=none move_done=0
@@ -562,10 +570,12 @@ Parsed parse(int argc, const char* const* argv) {
           ->type_name("V");
   calibrate->add_flag("--no-upload", f.no_upload, "identify, but set no parameter");
   calibrate->add_flag("--no-save", f.no_save, "set the parameters, but do not save them");
-  CLI::App* curve =
-      app.add_subcommand("curve", "Upload the static curve DUTY_PCT:REST_MM,... (or --clear it)");
+  CLI::App* curve = app.add_subcommand(
+      "curve", "Upload the static curve DUTY_PCT:REST_MM,... (or --clear it, --show the node's)");
   curve->add_option("TABLE", f.curve_table, "\"D1:MM1,D2:MM2,...\": duty % and rest mm, 2..16 points");
   curve->add_flag("--clear", f.curve_clear, "remove the table: the model's linear gain again");
+  curve->add_flag("--show", f.curve_show,
+                  "only read the node's table (count, checksum); with TABLE, whether it is that one");
   curve->footer(kCurveFooter);
   app.require_subcommand(1);
   calibrate->footer(kCalibrateFooter);

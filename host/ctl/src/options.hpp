@@ -58,6 +58,9 @@ struct Request {
   bool save = true;    // then SaveParams
   // curve: the table's points as the firmware holds them (Q16 duty, nm; empty: clear the table)
   std::vector<CurvePoint> curve;
+  // curve --show: only read the node's table (its count and checksum); with a table, compare.
+  bool curve_show = false;
+  bool curve_compare = false;
 };
 
 struct Parsed {
