@@ -192,18 +192,29 @@ sed -n "1,${n_seen}p" "$work/traced.txt" | cmp -s - "$work/seen.txt" || {
 }
 echo "ok 5: enable/DIR order: $(tr '\n' ',' <"$work/host.txt") the same on the chip (first $n_seen), in ldmd's trace and in the host trace"
 
-# ---- 6. SIGKILL: the kernel releases the lines, each to its pull
-"$ldmd" --config "$work/ldmd.toml" --quiet >"$work/ldmd2.out" 2>"$work/ldmd2.err" &
+# ---- 6. a configured static curve, then SIGKILL: the kernel releases the lines, each to its pull
+# This daemon has [model] curve: the node reports that table (ldmctl curve --show compares the count
+# and CRC) over the socket and over vcan0, and the move is planned with it.
+curve_toml="[[-40, -12.1], [0, 0], [40, 10.2]]"
+curve_arg="-40:-12.1,0:0,40:10.2"
+sed "/^duty_limit_pct/a curve = $curve_toml" "$work/ldmd.toml" >"$work/ldmd-curve.toml"
+"$ldmd" --config "$work/ldmd-curve.toml" --quiet >"$work/ldmd2.out" 2>"$work/ldmd2.err" &
 ldmd_pid=$!
 pids+=("$ldmd_pid")
 wait_socket "$run/ldmd.sock" "$ldmd_pid"
+"$ldmctl" "${sock[@]}" curve --show "$curve_arg" >"$work/c1.out" 2>"$work/c1.err" ||
+  fail "the configured curve is not the node's (socket): $(cat "$work/c1.err")"
+"$ldmctl" --interface vcan0 --node 1 curve --show "$curve_arg" >"$work/c2.out" 2>"$work/c2.err" ||
+  fail "the configured curve is not the node's (vcan0): $(cat "$work/c2.err")"
+grep -q "node 1 curve: 3 points, checksum 0x[0-9A-F]*: the table given" "$work/c1.out" ||
+  fail "ldmctl curve --show printed: $(cat "$work/c1.out")"
 "$ldmctl" "${sock[@]}" move 2 --wait >"$work/m4.out" 2>"$work/m4.err" || fail "move 2 failed"
 [ "$(<"$en_value")" = 1 ] || fail "the enable line is not high while holding at 2 mm"
 kill -KILL "$ldmd_pid"
 wait "$ldmd_pid" 2>/dev/null || true
 for l in en dir pwm; do unused "$l" || fail "after SIGKILL line $l is still requested"; done
 [ "$(<"$en_value")" = 0 ] || fail "after SIGKILL the enable line is high (its pull is down)"
-echo "ok 6: SIGKILL: the kernel released every line; enable at its pull-down (0): the driver off"
+echo "ok 6: [model] curve reported by the node ($(cat "$work/c1.out")); SIGKILL: the kernel released every line; enable at its pull-down (0): the driver off"
 rm -f "$run/ldmd.sock"  # left by the killed daemon (the next one would replace it anyway)
 
 # ---- 7. errors: one line naming it, nothing driven
