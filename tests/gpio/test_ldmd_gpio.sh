@@ -210,12 +210,26 @@ grep -q "node 1 curve: 3 points, checksum 0x[0-9A-F]*: the table given" "$work/c
   fail "ldmctl curve --show printed: $(cat "$work/c1.out")"
 "$ldmctl" "${sock[@]}" move 2 --wait >"$work/m4.out" 2>"$work/m4.err" || fail "move 2 failed"
 [ "$(<"$en_value")" = 1 ] || fail "the enable line is not high while holding at 2 mm"
+# The table cleared and saved: the clear outlives the daemon (checked after the kill).
+"$ldmctl" "${sock[@]}" curve --clear >"$work/c3.out" 2>"$work/c3.err" || fail "curve --clear failed: $(cat "$work/c3.err")"
+"$ldmctl" "${sock[@]}" save >"$work/save.out" 2>"$work/save.err" || fail "save failed: $(cat "$work/save.err")"
+grep -q '^curve_duty_q16 = \[\]$' "$work/params.toml" || fail "the saved parameters lack the clear: $(cat "$work/params.toml")"
 kill -KILL "$ldmd_pid"
 wait "$ldmd_pid" 2>/dev/null || true
 for l in en dir pwm; do unused "$l" || fail "after SIGKILL line $l is still requested"; done
 [ "$(<"$en_value")" = 0 ] || fail "after SIGKILL the enable line is high (its pull is down)"
 echo "ok 6: [model] curve reported by the node ($(cat "$work/c1.out")); SIGKILL: the kernel released every line; enable at its pull-down (0): the driver off"
 rm -f "$run/ldmd.sock"  # left by the killed daemon (the next one would replace it anyway)
+"$ldmd" --config "$work/ldmd-curve.toml" --quiet >"$work/ldmd3.out" 2>"$work/ldmd3.err" &
+ldmd_pid=$!
+pids+=("$ldmd_pid")
+wait_socket "$run/ldmd.sock" "$ldmd_pid"
+"$ldmctl" "${sock[@]}" curve --show >"$work/c4.out" 2>"$work/c4.err" || fail "curve --show failed: $(cat "$work/c4.err")"
+grep -q "node 1 curve: none" "$work/c4.out" || fail "the saved clear did not outlive the restart: $(cat "$work/c4.out")"
+kill -TERM "$ldmd_pid"
+wait "$ldmd_pid" || fail "ldmd exited $? after SIGTERM"
+rm -f "$work/params.toml"
+echo "ok 6b: the configured table cleared and saved: restarted with [model] curve, the node has none"
 
 # ---- 7. errors: one line naming it, nothing driven
 expect_fail() { # expect_fail STATUS REGEX CONFIG [--check]

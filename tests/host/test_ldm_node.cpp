@@ -250,8 +250,24 @@ TEST(ParamFile, TheSavedCurveLoadsBackAndABadOneIsRefused) {
   for (std::size_t i = 0; i < 3; ++i) EXPECT_EQ(curve->point(i), points[i]);
   EXPECT_EQ(ldm::can::curve_checksum(&*curve), ldm::can::curve_checksum(points));
   ASSERT_EQ(store.save(saved), 0u);
-  ASSERT_FALSE(store.load(loaded, given, found, &curve));
+  bool cleared = true;
+  ASSERT_FALSE(store.load(loaded, given, found, &curve, &cleared));
   EXPECT_FALSE(curve.has_value());
+  EXPECT_FALSE(cleared) << "no start-up table: a save without one writes no curve keys";
+  EXPECT_EQ(read_text(store.path()).find("curve_"), std::string::npos);
+  // Started with a table of its configuration, the node saves its clear (empty arrays).
+  store.set_configured_curve(true);
+  ASSERT_EQ(store.save(saved, &table), 0u);
+  ASSERT_FALSE(store.load(loaded, given, found, &curve, &cleared));
+  EXPECT_TRUE(curve.has_value());
+  EXPECT_FALSE(cleared);
+  ASSERT_EQ(store.save(saved), 0u);
+  EXPECT_NE(read_text(store.path()).find("curve_duty_q16 = []\ncurve_rest_nm = []\n"), std::string::npos);
+  ASSERT_FALSE(store.load(loaded, given, found, &curve, &cleared));
+  EXPECT_FALSE(curve.has_value());
+  EXPECT_TRUE(cleared);
+  EXPECT_EQ(loaded, saved);
+  store.set_configured_curve(false);
   const struct {
     const char* keys;
     const char* needle;
@@ -259,6 +275,7 @@ TEST(ParamFile, TheSavedCurveLoadsBackAndABadOneIsRefused) {
               "the saved curve: duties must increase strictly (no duplicates) (point 2)"},
              {"curve_duty_q16 = [0, 100]\n", "curve_duty_q16 and curve_rest_nm come together"},
              {"curve_duty_q16 = [0, 100]\ncurve_rest_nm = [0]\n", "arrays of integers of one length"},
+             {"curve_duty_q16 = []\ncurve_rest_nm = [0]\n", "arrays of integers of one length"},
              {"curve_duty_q16 = [0, 70000]\ncurve_rest_nm = [0, 1000000]\n", "curve point 2: an integer"}};
   for (const auto& b : bad) {
     std::ofstream(store.path()) << ldm::node::format_params(saved) << b.keys;

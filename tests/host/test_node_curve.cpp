@@ -305,6 +305,34 @@ TEST(LdmNodeCurve, SaveKeepsTheUploadedTableOverARestart) {
   EXPECT_NEAR(over.x_mm, restarted.x_mm, 1e-3);
 }
 
+// A start-up table cleared over CAN and saved stays cleared: restarted with the same --curve, the
+// node has no table (ldmctl curve --show: none) and the move lands as the linear gain's.
+TEST(LdmNodeCurve, AClearedStartUpTableStaysClearedOverARestart) {
+  Scratch dir;
+  const std::string curve = measured_curve();
+  const std::string params = (dir / "node.toml").string();
+  const Landing first =
+      land(dir, "first", {"--params", params, "--curve", curve}, {}, 0.0, {{"curve", "--clear"}, {"save"}});
+  ASSERT_TRUE(first.ok) << first.why;
+  const std::string saved = read_text(params);
+  EXPECT_NE(saved.find("curve_duty_q16 = []\ncurve_rest_nm = []\n"), std::string::npos) << saved;
+  const Landing restarted =
+      land(dir, "restarted", {"--params", params, "--curve", curve}, {{"10"}}, 0.5, {{"curve", "--show"}});
+  ASSERT_TRUE(restarted.ok) << restarted.why;
+  EXPECT_NE(restarted.before_out.find("node 1 curve: none (the model's linear gain)"), std::string::npos)
+      << restarted.before_out;
+  const Landing linear = land(dir, "linear", {}, {{"10"}}, 0.5);
+  ASSERT_TRUE(linear.ok) << linear.why;
+  std::printf("figure node_curve_cleared_saved_error_10mm %.4g %% (limit >= 1)\n",
+              error_pct(restarted, 0, 10));
+  EXPECT_GE(error_pct(restarted, 0, 10), 1.0);
+  EXPECT_NEAR(restarted.x_mm, linear.x_mm, 1e-3);
+  // Without --params' clear the same --curve is the table again.
+  const Landing fresh = land(dir, "fresh", {"--curve", curve}, {{"10"}}, 0.5, {{"curve", "--show", curve}});
+  ASSERT_TRUE(fresh.ok) << fresh.why;
+  EXPECT_LE(error_pct(fresh, 0, 10), 0.5);
+}
+
 // --curve is ldm-sim's: the same rules, one line naming the flag.
 TEST(LdmNodeCurve, BadTablesExitTwoWithOneLine) {
   const struct {

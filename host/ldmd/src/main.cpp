@@ -137,6 +137,7 @@ struct Params {
   std::string calibration_from;
   bool file_found = false;
   std::optional<Curve> saved_curve;  // the static curve SaveParams stored in [params] file
+  bool saved_clear = false;          // or the clear of [model] curve it stored
 };
 
 int bad_input(const std::string& message) {
@@ -175,7 +176,7 @@ std::optional<int> make_params(const ldmd::DaemonConfig& c, node::ParamFile& sto
     p.gain_nm_per_duty = derived.gain_nm_per_duty;
   }
   node::ParamsGiven given;
-  if (auto bad = store.load(p, given, out.file_found, &out.saved_curve))
+  if (auto bad = store.load(p, given, out.file_found, &out.saved_curve, &out.saved_clear))
     return bad_input("[params] file " + *bad);
   if (given.has(can::Param::omega_urad_s) || given.has(can::Param::zeta_ppm) ||
       given.has(can::Param::gain_nm_per_duty))
@@ -303,8 +304,10 @@ int run(const Options& o) {
   node::ParamFile store{c.params_file, stderr, "ldmd"};
   Params params;
   if (auto status = make_params(c, store, params)) return *status;
-  // A saved curve takes precedence over [model] curve, as the saved parameters over the config's.
-  if (params.saved_curve) c.model.curve = params.saved_curve;
+  // A saved curve (or its clear) takes precedence over [model] curve, as the saved parameters over
+  // the config's; a save with no table records the clear when [model] curve gives one.
+  store.set_configured_curve(c.model.curve.has_value());
+  if (params.saved_curve || params.saved_clear) c.model.curve = params.saved_curve;
   const can::NodeParams& p = params.p;
   const auto model = node::model_for(p);
   if (!model.ok()) return bad_input(node::model_error_text(p, model.error()));

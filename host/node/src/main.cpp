@@ -139,7 +139,9 @@ std::optional<int> prepare(const node::Options& o, node::ParamFile& store, Setup
   can::NodeParams& p = s.params;
   node::ParamsGiven given;
   std::optional<Curve> saved_curve;
-  if (auto bad = store.load(p, given, s.params_found, &saved_curve)) return bad_input("--params " + *bad);
+  bool saved_clear = false;
+  if (auto bad = store.load(p, given, s.params_found, &saved_curve, &saved_clear))
+    return bad_input("--params " + *bad);
   if (o.tick_us)
     p.tick_us = static_cast<std::int32_t>(*o.tick_us);
   else if (!given.has(can::Param::tick_us))
@@ -175,7 +177,9 @@ std::optional<int> prepare(const node::Options& o, node::ParamFile& store, Setup
     if (std::string bad = sim::curve_for(o.curve, table); !bad.empty()) return bad_input("--curve: " + bad);
     s.curve = table;
   }
-  if (saved_curve) {  // saved with SaveParams: over --curve, as the saved parameters are
+  // A save with no table records the clear when a start-up table is configured (param_file.hpp).
+  store.set_configured_curve(s.curve.has_value());
+  if (saved_curve || saved_clear) {  // saved with SaveParams: over --curve, as the saved parameters are
     s.curve = saved_curve;
     s.curve_saved = true;
   }
@@ -203,6 +207,8 @@ void print_start(const node::Options& o, const Setup& s, bool full_model, const 
                 s.curve_saved ? ("saved in " + o.params_file).c_str() : "--curve", c.size(),
                 lo.duty.q16() * 100.0 / Duty::kOne, hi.duty.q16() * 100.0 / Duty::kOne, lo.rest.nm() * 1e-6,
                 hi.rest.nm() * 1e-6);
+  } else if (s.curve_saved) {
+    std::printf("  static curve: none (cleared and saved in %s), the linear gain\n", o.params_file.c_str());
   }
   std::printf(
       "  current sense %d bits over %.4g A (%.4g mA a code, 0 A at code %u), noise %.4g mA rms; "

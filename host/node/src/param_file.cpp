@@ -91,8 +91,9 @@ ParamFile::ParamFile(std::string path, std::FILE* report, std::string program)
     : path_{std::move(path)}, report_{report}, program_{std::move(program)} {}
 
 std::optional<std::string> ParamFile::load(can::NodeParams& params, ParamsGiven& given, bool& found,
-                                           std::optional<Curve>* curve) const {
+                                           std::optional<Curve>* curve, bool* cleared) const {
   found = false;
+  if (cleared != nullptr) *cleared = false;
   if (path_.empty()) return std::nullopt;
   std::string text, error;
   bool missing = false;
@@ -113,6 +114,7 @@ std::optional<std::string> ParamFile::load(can::NodeParams& params, ParamsGiven&
   const toml::node* duties = doc.get("curve_duty_q16");
   const toml::node* rests = doc.get("curve_rest_nm");
   std::optional<Curve> table;
+  bool clear = false;
   if (duties != nullptr || rests != nullptr) {
     const toml::node* one = duties != nullptr ? duties : rests;
     const std::string where = path_ + ": " + line_of(one->source()) + ": ";
@@ -122,6 +124,7 @@ std::optional<std::string> ParamFile::load(can::NodeParams& params, ParamsGiven&
     const toml::array* re = rests->as_array();
     if (du == nullptr || re == nullptr || du->size() != re->size())
       return where + "curve_duty_q16 and curve_rest_nm must be arrays of integers of one length";
+    clear = du->empty();  // a saved clear
     std::vector<CurvePoint> points;
     for (std::size_t i = 0; i < du->size(); ++i) {
       const bool integers = (*du)[i].is_integer() && (*re)[i].is_integer();
@@ -134,12 +137,14 @@ std::optional<std::string> ParamFile::load(can::NodeParams& params, ParamsGiven&
       points.push_back(
           CurvePoint{Duty::from_q16(static_cast<std::int32_t>(d)), PositionNm{static_cast<std::int32_t>(x)}});
     }
-    std::size_t bad = 0;
-    const auto made = make_curve(points, bad);
-    if (!made.ok())
-      return where + "the saved curve: " + to_string(made.error()) + " (point " + std::to_string(bad + 1) +
-             ")";
-    table = made.value();
+    if (!clear) {
+      std::size_t bad = 0;
+      const auto made = make_curve(points, bad);
+      if (!made.ok())
+        return where + "the saved curve: " + to_string(made.error()) + " (point " + std::to_string(bad + 1) +
+               ")";
+      table = made.value();
+    }
   }
   for (const auto& [name, node] : doc) {
     if (name.str() == "curve_duty_q16" || name.str() == "curve_rest_nm") continue;
@@ -166,10 +171,11 @@ std::optional<std::string> ParamFile::load(can::NodeParams& params, ParamsGiven&
   params = read;
   given = marks;
   if (curve != nullptr) *curve = table;
+  if (cleared != nullptr) *cleared = clear;
   return std::nullopt;
 }
 
-std::string format_params(const can::NodeParams& params, const Curve* curve) {
+std::string format_params(const can::NodeParams& params, const Curve* curve, bool cleared) {
   std::ostringstream os;
   os << "# The node's parameters (the CAN protocol's, in its units), written by SaveParams.\n"
         "# Calibration, limit, tick and node id take effect at the next start (ldm-node: --node overrides\n"
@@ -188,6 +194,9 @@ std::string format_params(const can::NodeParams& params, const Curve* curve) {
       rests << (i == 0 ? "" : ", ") << curve->point(i).rest.nm();
     }
     os << "curve_duty_q16 = [" << duties.str() << "]\ncurve_rest_nm = [" << rests.str() << "]\n";
+  } else if (cleared) {
+    os << "# The static curve was cleared: at the next start no table (the linear gain), over --curve /\n"
+          "# [model] curve.\ncurve_duty_q16 = []\ncurve_rest_nm = []\n";
   }
   return os.str();
 }
@@ -205,7 +214,7 @@ std::uint16_t ParamFile::fail(Code code, const std::string& why) {
 std::uint16_t ParamFile::save(const can::NodeParams& params, const Curve* curve) {
   if (path_.empty()) return fail(kNoFile, "no parameter file (start ldm-node with --params FILE)");
   if (!params.valid()) return fail(kInvalid, "a parameter is outside its range; nothing written");
-  const std::string text = format_params(params, curve);
+  const std::string text = format_params(params, curve, curve == nullptr && configured_curve_);
   const std::string tmp = temp_path();
   {
     Fd f{::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC | O_NOCTTY, 0644)};

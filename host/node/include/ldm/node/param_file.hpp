@@ -3,7 +3,9 @@
 // wire's units. With SaveParams the node's installed static curve too (an upload over CAN, or the
 // start-up table), as curve_duty_q16 = [...] and curve_rest_nm = [...]: the points exactly as the
 // firmware holds them; no keys when the node has none (then --curve or [model] curve applies at
-// the next start, else the saved table takes precedence over them).
+// the next start, else the saved table takes precedence over them). A node that has none where a
+// start-up table was configured (set_configured_curve: the table was cleared over CAN) saves the
+// clear, as empty arrays: at the next start it has no table, over --curve / [model] curve.
 //
 // Loading: a missing file is no error (the node starts from its defaults); a file that is there
 // must be readable and valid: a TOML syntax error, an unknown key, a value that is not an
@@ -58,8 +60,14 @@ class ParamFile {
   // there but unreadable or invalid; nothing when it was read or is missing (`found` says which).
   // `curve` (when not nullptr): the saved static curve, or nothing when the file has none (a
   // table the firmware would refuse is a message like any invalid value).
+  // `cleared` (when not nullptr): whether the file saved a clear (empty arrays; `curve` is then
+  // nothing too).
   std::optional<std::string> load(can::NodeParams& params, ParamsGiven& given, bool& found,
-                                  std::optional<Curve>* curve = nullptr) const;
+                                  std::optional<Curve>* curve = nullptr, bool* cleared = nullptr) const;
+
+  // Whether the node was started with a table of its own configuration (--curve, [model] curve):
+  // then a save() without a curve records the clear.
+  void set_configured_curve(bool configured) { configured_curve_ = configured; }
 
   // can::ParamStore: writes every parameter atomically (above). 0, or a Code; the reason is
   // printed to `report` and kept in last_error().
@@ -77,12 +85,13 @@ class ParamFile {
   std::string program_;
   std::string last_error_;
   std::uint32_t saves_ = 0;
+  bool configured_curve_ = false;
 };
 
 static_assert(can::ParamStore<ParamFile>);
 
 // The file's text for `params` (what save() writes).
-std::string format_params(const can::NodeParams& params, const Curve* curve = nullptr);
+std::string format_params(const can::NodeParams& params, const Curve* curve = nullptr, bool cleared = false);
 
 // The firmware's model for the parameters' calibration and tick (ldm-node, ldmd), and the
 // message for one it cannot run ("the calibration (omega_urad_s ..., tick_us ...) is no model the
