@@ -567,6 +567,18 @@ TEST(CanNodeCurve, AnUploadInOrderFromRestIsInstalledAndTheHoldsFollowIt) {
   EXPECT_EQ(curve_info(r).checksum, curve_checksum(steeper));
 }
 
+// A node on an App of the test's own (its configuration differs from the Rig's) with the Rig's
+// port and clock: `n` ticks of the App, its main loop and the node's, no plant.
+template <class R, class A, class N>
+void tick_without_plant(R& r, A& app, N& node, int n) {
+  for (int i = 0; i < n; ++i) {
+    app.on_tick();
+    app.poll();
+    node.poll(r.port);
+    r.clock.advance();
+  }
+}
+
 TEST(CanNodeCurve, AStartUpTableIsReplacedAndClearedByUploads) {
   const Curve start = make_curve(kBent).value();
   Rig r;
@@ -574,14 +586,7 @@ TEST(CanNodeCurve, AStartUpTableIsReplacedAndClearedByUploads) {
               AppConfig{Duty::from_centi_pct(6000), Ticks{4}, Ticks{0}, &start}};
   app.start();
   Rig::NodeT node{app, r.params, r.store};
-  auto tick = [&](int n) {
-    for (int i = 0; i < n; ++i) {
-      app.on_tick();
-      app.poll();
-      node.poll(r.port);
-      r.clock.advance();
-    }
-  };
+  auto tick = [&](int n) { tick_without_plant(r, app, node, n); };
   tick(2);
   EXPECT_EQ(app.curve(), &start);
   const CurvePoint two[] = {{Duty::from_q16(-65'536), PositionNm{-20'000'000}},
@@ -775,14 +780,7 @@ TEST(CanNodeCurve, StopTargetsTheTablesEdgeOfTheLimit) {
                 State{start_nm, 0}};
     app.start();
     Rig::NodeT node{app, r.params, r.store};
-    auto tick = [&](int n) {
-      for (int i = 0; i < n; ++i) {
-        app.on_tick();
-        app.poll();
-        node.poll(r.port);
-        r.clock.advance();
-      }
-    };
+    auto tick = [&](int n) { tick_without_plant(r, app, node, n); };
     tick(2);
     ASSERT_NEAR(app.status().estimate.nm(), start_nm, 1000);  // (decaying toward the rest of duty 0)
     const Duty inside = Duty::from_q16((start_nm > 0 ? 1 : -1) * (app.limit().q16() - 1));

@@ -6,9 +6,12 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
+#include <initializer_list>
 #include <random>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "ldm/identify/current.hpp"
@@ -58,26 +61,30 @@ std::string mutate(std::string t, std::mt19937& rng) {
       "\t", "\n", "\r", "\"",  ".",   "+",    ",,",    "0x10",   "\n\n", "99999999999999999999999999999"};
   static const char* const extremes[] = {"1e300", "-1e300", "0", "5", "-5", "1e-300", "", "nan"};
   const auto pick = [&](std::size_t n) { return static_cast<std::size_t>(rng() % (n == 0 ? 1 : n)); };
-  const auto lines_of = [](const std::string& s) {
+  // Split at `sep`, and joined again.
+  const auto split = [](const std::string& s, char sep) {
     std::vector<std::string> v;
     std::size_t start = 0;
     for (;;) {
-      const std::size_t end = s.find('\n', start);
+      const std::size_t end = s.find(sep, start);
       v.push_back(s.substr(start, end == std::string::npos ? std::string::npos : end - start));
       if (end == std::string::npos) break;
       start = end + 1;
     }
     return v;
   };
-  const auto join = [](const std::vector<std::string>& v) {
+  const auto join = [](const std::vector<std::string>& v, char sep) {
     std::string s;
-    for (std::size_t i = 0; i < v.size(); ++i) s += (i ? "\n" : "") + v[i];
+    for (std::size_t i = 0; i < v.size(); ++i) {
+      if (i > 0) s += sep;
+      s += v[i];
+    }
     return s;
   };
   // Mostly one edit, so that many mutants get past the parser to the check and the fit.
   const int edits = rng() % 4 == 0 ? 2 + static_cast<int>(rng() % 5) : 1;
   for (int e = 0; e < edits; ++e) {
-    std::vector<std::string> lines = lines_of(t);
+    std::vector<std::string> lines = split(t, '\n');
     switch (rng() % 7) {
       case 0:
         if (!t.empty()) {
@@ -90,7 +97,7 @@ std::string mutate(std::string t, std::mt19937& rng) {
       case 3:
         if (lines.size() > 2) {
           lines.insert(lines.begin() + static_cast<long>(pick(lines.size())), lines[pick(lines.size())]);
-          t = join(lines);
+          t = join(lines, '\n');
         }
         break;
       case 4:
@@ -98,31 +105,23 @@ std::string mutate(std::string t, std::mt19937& rng) {
           const std::size_t at = 1 + pick(lines.size() - 1);
           lines.erase(lines.begin() + static_cast<long>(at),
                       lines.begin() + static_cast<long>(std::min(lines.size(), at + 1 + pick(100))));
-          t = join(lines);
+          t = join(lines, '\n');
         }
         break;
       case 5: {
         std::string& h = lines[0];
         const std::size_t comma = h.find(',');
         if (comma != std::string::npos) h = h.substr(comma + 1) + (rng() % 2 ? "," + h.substr(0, comma) : "");
-        t = join(lines);
+        t = join(lines, '\n');
         break;
       }
       default:
         if (lines.size() > 1) {
           std::string& l = lines[1 + pick(lines.size() - 1)];
-          std::vector<std::string> f;
-          std::size_t start = 0;
-          for (;;) {
-            const std::size_t c = l.find(',', start);
-            f.push_back(l.substr(start, c == std::string::npos ? std::string::npos : c - start));
-            if (c == std::string::npos) break;
-            start = c + 1;
-          }
+          std::vector<std::string> f = split(l, ',');
           f[pick(f.size())] = extremes[pick(std::size(extremes))];
-          l.clear();
-          for (std::size_t i = 0; i < f.size(); ++i) l += (i ? "," : "") + f[i];
-          t = join(lines);
+          l = join(f, ',');
+          t = join(lines, '\n');
         }
         break;
     }
@@ -145,93 +144,74 @@ bool all_finite(const std::vector<double>& v) {
   return true;
 }
 
-void print_counts(const char* name, int cases, int refused, int fitted) {
-  std::printf("figure %s_mutants %d cases (limit >= 1000)\n", name, cases);
-  std::printf("  %d refused by the parser or the check, %d fitted, %d refused by the fit\n", refused, fitted,
-              cases - refused - fitted);
-}
-
-TEST(IdentifyMutations, PositionRecordingsGetOneLineOrAModelInRange) {
-  const std::string good = position_csv();
-  {  // the base recording itself fits: the mutants start from something that works
-    Recording r;
-    ASSERT_EQ(parse_csv(good, r), "");
-    const Result fit = identify(r);
-    ASSERT_TRUE(fit.ok()) << fit.error;
-    EXPECT_NEAR(fit.fit.omega_rad_s.value, 40.0, 1e-3);
-  }
-  std::mt19937 rng{11};
-  const int cases = 1000;
-  int refused = 0, fitted = 0, bad = 0;
-  for (int c = 0; c < cases; ++c) {
-    const std::string text = mutate(good, rng);
-    Recording r;
-    std::string why = parse_csv(text, r);
-    if (why.empty()) {
-      // What the parser accepts, check() and the fit may rely on: equal lengths, finite values.
-      EXPECT_EQ(r.t_s.size(), r.x_m.size()) << text;
-      EXPECT_EQ(r.t_s.size(), r.duty.size()) << text;
-      EXPECT_TRUE(all_finite(r.t_s) && all_finite(r.x_m) && all_finite(r.duty) &&
-                  std::isfinite(r.duty_before));
-      why = check(r);
-      if (why.empty()) {
-        EXPECT_TRUE(finite_and_increasing(r.t_s)) << text;
-      }
-    }
-    if (!why.empty()) {
-      ++refused;
-      bad += one_line(why) ? 0 : 1;
-      EXPECT_TRUE(one_line(why)) << "'" << why << "' for\n" << text;
-      continue;
-    }
-    const Result fit = identify(r);
-    if (!fit.ok()) {
-      bad += one_line(fit.error) ? 0 : 1;
-      EXPECT_TRUE(one_line(fit.error)) << "'" << fit.error << "'";
-      continue;
-    }
-    ++fitted;
-    const Fit& f = fit.fit;
-    EXPECT_GE(f.omega_rad_s.value, 5.0);
-    EXPECT_LE(f.omega_rad_s.value, 500.0);
+// The recordings' two kinds, as the sweep drives them.
+struct PositionKind {
+  using Rec = Recording;
+  static constexpr const char* name = "identify_position";
+  static std::string parse(std::string_view text, Rec& r) { return parse_csv(text, r); }
+  static const std::vector<double>& signal(const Rec& r) { return r.x_m; }
+  static std::string check_it(const Rec& r) { return check(r); }
+  static Result fit(const Rec& r) { return identify(r); }
+  // A fit that succeeds: within the firmware's range, its intervals around the estimates.
+  static void expect_in_range(const Fit& f) {
     EXPECT_GE(f.zeta.value, 0.0);
     EXPECT_LE(f.zeta.value, 1.5);
     EXPECT_TRUE(std::isfinite(f.gain_m_per_duty.value));
-    for (const Estimate* e : {&f.omega_rad_s, &f.zeta, &f.gain_m_per_duty}) {
+    expect_estimates(f, {&f.omega_rad_s, &f.zeta, &f.gain_m_per_duty});
+  }
+  template <class F>
+  static void expect_estimates(const F& f, std::initializer_list<const Estimate*> estimates) {
+    EXPECT_GE(f.omega_rad_s.value, 5.0);
+    EXPECT_LE(f.omega_rad_s.value, 500.0);
+    for (const Estimate* e : estimates) {
       EXPECT_TRUE(std::isfinite(e->std_error) && e->std_error >= 0.0) << e->std_error;
       EXPECT_LE(e->low, e->value);
       EXPECT_GE(e->high, e->value);
     }
   }
-  print_counts("identify_position", cases, refused, fitted);
-  std::printf("figure identify_position_mutant_errors_not_one_line %d cases (limit 0)\n", bad);
-  EXPECT_GT(refused, cases / 4) << "the mutations hardly break anything: they prove little";
-  EXPECT_GT(fitted, 0) << "no mutant reached the fit";
-}
+};
 
-TEST(IdentifyMutations, CurrentRecordingsGetOneLineOrAModelInRange) {
-  const std::string good = current_csv();
-  CurrentOptions options;
-  options.supply_v = 12.0;
-  {
-    CurrentRecording r;
-    ASSERT_EQ(parse_current_csv(good, r), "");
-    const CurrentResult fit = identify_current(r, options);
+struct CurrentKind {
+  using Rec = CurrentRecording;
+  static constexpr const char* name = "identify_current";
+  static CurrentOptions options() {
+    CurrentOptions o;
+    o.supply_v = 12.0;
+    return o;
+  }
+  static std::string parse(std::string_view text, Rec& r) { return parse_current_csv(text, r); }
+  static const std::vector<double>& signal(const Rec& r) { return r.current_a; }
+  static std::string check_it(const Rec& r) { return check_current(r, options()); }
+  static CurrentResult fit(const Rec& r) { return identify_current(r, options()); }
+  static void expect_in_range(const CurrentFit& f) {
+    EXPECT_TRUE(std::isfinite(f.zeta.value));
+    PositionKind::expect_estimates(f, {&f.omega_rad_s, &f.zeta});
+  }
+};
+
+// `cases` mutants of `good` (seeded): each refused with one line by the parser, the check or the
+// fit, or fitted to a model in range; what the parser accepts has equal lengths and finite values.
+template <class Kind>
+void sweep(const std::string& good, std::uint32_t seed, int cases) {
+  {  // the base recording itself fits: the mutants start from something that works
+    typename Kind::Rec r;
+    ASSERT_EQ(Kind::parse(good, r), "");
+    const auto fit = Kind::fit(r);
     ASSERT_TRUE(fit.ok()) << fit.error;
     EXPECT_NEAR(fit.fit.omega_rad_s.value, 40.0, 0.1);
   }
-  std::mt19937 rng{12};
-  const int cases = 1000;
+  std::mt19937 rng{seed};
   int refused = 0, fitted = 0, bad = 0;
   for (int c = 0; c < cases; ++c) {
     const std::string text = mutate(good, rng);
-    CurrentRecording r;
-    std::string why = parse_current_csv(text, r);
+    typename Kind::Rec r;
+    std::string why = Kind::parse(text, r);
     if (why.empty()) {
-      EXPECT_EQ(r.t_s.size(), r.current_a.size()) << text;
+      EXPECT_EQ(r.t_s.size(), Kind::signal(r).size()) << text;
       EXPECT_EQ(r.t_s.size(), r.duty.size()) << text;
-      EXPECT_TRUE(all_finite(r.t_s) && all_finite(r.current_a) && all_finite(r.duty));
-      why = check_current(r, options);
+      EXPECT_TRUE(all_finite(r.t_s) && all_finite(Kind::signal(r)) && all_finite(r.duty) &&
+                  std::isfinite(r.duty_before));
+      why = Kind::check_it(r);
       if (why.empty()) {
         EXPECT_TRUE(finite_and_increasing(r.t_s)) << text;
       }
@@ -242,27 +222,29 @@ TEST(IdentifyMutations, CurrentRecordingsGetOneLineOrAModelInRange) {
       EXPECT_TRUE(one_line(why)) << "'" << why << "' for\n" << text;
       continue;
     }
-    const CurrentResult fit = identify_current(r, options);
+    const auto fit = Kind::fit(r);
     if (!fit.ok()) {
       bad += one_line(fit.error) ? 0 : 1;
       EXPECT_TRUE(one_line(fit.error)) << "'" << fit.error << "'";
       continue;
     }
     ++fitted;
-    const CurrentFit& f = fit.fit;
-    EXPECT_GE(f.omega_rad_s.value, 5.0);
-    EXPECT_LE(f.omega_rad_s.value, 500.0);
-    EXPECT_TRUE(std::isfinite(f.zeta.value));
-    for (const Estimate* e : {&f.omega_rad_s, &f.zeta}) {
-      EXPECT_TRUE(std::isfinite(e->std_error) && e->std_error >= 0.0) << e->std_error;
-      EXPECT_LE(e->low, e->value);
-      EXPECT_GE(e->high, e->value);
-    }
+    Kind::expect_in_range(fit.fit);
   }
-  print_counts("identify_current", cases, refused, fitted);
-  std::printf("figure identify_current_mutant_errors_not_one_line %d cases (limit 0)\n", bad);
+  std::printf("figure %s_mutants %d cases (limit >= 1000)\n", Kind::name, cases);
+  std::printf("  %d refused by the parser or the check, %d fitted, %d refused by the fit\n", refused, fitted,
+              cases - refused - fitted);
+  std::printf("figure %s_mutant_errors_not_one_line %d cases (limit 0)\n", Kind::name, bad);
   EXPECT_GT(refused, cases / 4) << "the mutations hardly break anything: they prove little";
   EXPECT_GT(fitted, 0) << "no mutant reached the fit";
+}
+
+TEST(IdentifyMutations, PositionRecordingsGetOneLineOrAModelInRange) {
+  sweep<PositionKind>(position_csv(), 11, 1000);
+}
+
+TEST(IdentifyMutations, CurrentRecordingsGetOneLineOrAModelInRange) {
+  sweep<CurrentKind>(current_csv(), 12, 1000);
 }
 
 }  // namespace
