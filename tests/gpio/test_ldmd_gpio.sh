@@ -125,8 +125,24 @@ wait "$sampler_pid" || fail "ldm-line-sampler failed: $(cat "$work/sampler.err")
 echo "ok 2: three moves over the socket and vcan0, done (ldmctl --wait)"
 
 # ---- 3. the software PWM's duty
+# The guest's time is the host's (TCG, no icount): a host that stalls QEMU for stretches of the
+# 2 s (seen on an idle shared machine: medians of 47 % and 253 % for 20 %, 76 % for 60 %, in 3 of 6
+# runs) stretches the pulses the sampler sees. Up to 3 samplings of each hold, each printed; the
+# first within the limits counts. A software PWM that is wrong is wrong in all three.
 duty_of() { # duty_of PCT: hold PCT %, sample the PWM line for 2 s; d = the median pulse over the tick, in %
-  "$ldmctl" "${sock[@]}" stages "$1" >"$work/s$1.out" 2>"$work/s$1.err" || fail "stages $1 failed"
+  local attempt
+  for attempt in 1 2 3; do
+    measure_duty "$1" "$attempt"
+    awk -v d="$d" -v w="$1" 'BEGIN { exit !(d != "none" && d >= w - 15 && d <= w + 15) }' && break
+    [ "$attempt" -lt 3 ] && echo "  attempt $attempt at $1 %: the median pulse was $d % of the tick; sampling again"
+  done
+  echo "figure ldmd_soft_pwm_samplings_at_$1 $attempt samplings (limit 3)"
+  [ "$d" != none ] || fail "hold at $1 %: no whole pulse seen on the line in 2 s, in 3 samplings"
+  awk -v d="$d" -v w="$1" 'BEGIN { exit !(d >= w - 15 && d <= w + 15) }' ||
+    fail "hold at $1 %: the median pulse was $d % of the tick, in 3 samplings"
+}
+measure_duty() { # measure_duty PCT ATTEMPT: one sampling (duty_of); sets d
+  [ "$2" = 1 ] && { "$ldmctl" "${sock[@]}" stages "$1" >"$work/s$1.out" 2>"$work/s$1.err" || fail "stages $1 failed"; }
   sim_nap 0.3
   "$sampler" --duration-s 2 --out "$work/pwm$1.log" "$pwm_value" 2>"$work/pwm$1.err" ||
     fail "sampling the PWM line failed"
@@ -144,9 +160,6 @@ duty_of() { # duty_of PCT: hold PCT %, sample the PWM line for 2 s; d = the medi
   edges=$(grep -vc '^summary' "$work/pwm$1.log" || true)
   echo "figure ldmd_soft_pwm_duty_at_$1 $d % (limit $(($1 - 15))..$(($1 + 15)))"
   echo "  ($edges edges, $periods whole pulses seen in 2 s; samples high $frac %; ldmctl: $(head -n 1 "$work/s$1.out"))"
-  [ "$d" != none ] || fail "hold at $1 %: no whole pulse seen on the line in 2 s"
-  awk -v d="$d" -v w="$1" 'BEGIN { exit !(d >= w - 15 && d <= w + 15) }' ||
-    fail "hold at $1 %: the median pulse was $d % of the tick"
 }
 duty_of 20
 d20=$d
@@ -220,6 +233,10 @@ for l in en dir pwm; do unused "$l" || fail "after SIGKILL line $l is still requ
 [ "$(<"$en_value")" = 0 ] || fail "after SIGKILL the enable line is high (its pull is down)"
 echo "ok 6: [model] curve reported by the node ($(cat "$work/c1.out")); SIGKILL: the kernel released every line; enable at its pull-down (0): the driver off"
 rm -f "$run/ldmd.sock"  # left by the killed daemon (the next one would replace it anyway)
+"$ldmd" --config "$work/ldmd-curve.toml" --check >"$work/check3.out" 2>"$work/check3.err" ||
+  fail "ldmd --check after the saved clear failed: $(cat "$work/check3.err")"
+grep -q "static curve: none (cleared and saved in $work/params.toml)" "$work/check3.out" ||
+  fail "ldmd --check does not say the saved clear: $(cat "$work/check3.out")"
 "$ldmd" --config "$work/ldmd-curve.toml" --quiet >"$work/ldmd3.out" 2>"$work/ldmd3.err" &
 ldmd_pid=$!
 pids+=("$ldmd_pid")

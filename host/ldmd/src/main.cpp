@@ -248,9 +248,11 @@ const char* signal_name(hal::linux_gpio::OutputEvent::Signal s) {
 std::atomic<bool> g_report{false};
 extern "C" void on_report_signal(int) { g_report.store(true, std::memory_order_relaxed); }
 
-// "; static curve of N points (D..D %, X..X mm)", or nothing without one.
-std::string curve_text(const ldmd::DaemonConfig& c) {
-  if (!c.model.curve) return "";
+// "; static curve of N points (D..D %, X..X mm)", "; static curve: none (cleared and saved in FILE)",
+// or nothing without one.
+std::string curve_text(const ldmd::DaemonConfig& c, const Params& params) {
+  if (!c.model.curve)
+    return params.saved_clear ? "; static curve: none (cleared and saved in " + c.params_file + ")" : "";
   const Curve& t = *c.model.curve;
   const CurvePoint lo = t.point(0), hi = t.point(t.size() - 1);
   char text[160];
@@ -287,7 +289,7 @@ int check(const ldmd::DaemonConfig& c, const Params& params) {
       "  node %d, tick %d us, calibration from %s: w %.6g rad/s, zeta %.6g, %.6g mm per full duty, "
       "limit %.2f %%%s\n",
       p.node_id, p.tick_us, params.calibration_from.c_str(), p.omega_urad_s * 1e-6, p.zeta_ppm * 1e-6,
-      p.gain_nm_per_duty * 1e-6, p.duty_limit_pct_x100 / 100.0, curve_text(c).c_str());
+      p.gain_nm_per_duty * 1e-6, p.duty_limit_pct_x100 / 100.0, curve_text(c, params).c_str());
   std::printf("  commands: %s%s%s\n", c.can_interface.empty() ? "" : ("CAN " + c.can_interface).c_str(),
               (!c.can_interface.empty() && !c.socket_path.empty()) ? ", " : "",
               c.socket_path.empty() ? "" : ("socket " + c.socket_path).c_str());
@@ -351,7 +353,7 @@ int run(const Options& o) {
         "  calibration from %s: w %.6g rad/s, zeta %.6g, %.6g mm per full duty%s; limit %.2f %%; heartbeat "
         "%d ms, watchdog %s; params %s\n",
         params.calibration_from.c_str(), p.omega_urad_s * 1e-6, p.zeta_ppm * 1e-6, p.gain_nm_per_duty * 1e-6,
-        curve_text(c).c_str(), p.duty_limit_pct_x100 / 100.0, p.heartbeat_ms,
+        curve_text(c, params).c_str(), p.duty_limit_pct_x100 / 100.0, p.heartbeat_ms,
         p.watchdog_ms == 0 ? "off" : (std::to_string(p.watchdog_ms) + " ms").c_str(),
         c.params_file.empty() ? "none (SaveParams fails)" : c.params_file.c_str());
     std::fflush(stdout);
